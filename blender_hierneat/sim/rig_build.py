@@ -1,0 +1,235 @@
+"""Build a RigSpec from bones in world space: one code path for every rig.
+
+The default humanoid (``rigs/make_default_rig.py``) and any Blender armature
+(``ops/rig_extract.py``) both describe their bones as :class:`BoneInput` —
+world rest frame, length, the mesh vertices that belong to the bone, DoFs —
+and :func:`build_rigspec` turns them into a validated :class:`RigSpec`:
+frames relative to the parent, mesh and collider in the bone frame
+(colliders from the axis-aligned bounding box of the bone's vertices in the
+bone frame: boxes for feet and toes, capsules elsewhere), masses shared out by
+collider volume unless given.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .rig import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
+
+BOX_ROLES = ("left_foot", "right_foot", "left_toes", "right_toes")
+
+
+# ------------------------------------------------------------------ quaternions
+def quat_mul(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
+    """Hamilton product of (w, x, y, z) quaternions."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+
+
+def quat_conj(q: Sequence[float]) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]], dtype=float)
+
+
+def quat_to_mat(q: Sequence[float]) -> np.ndarray:
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def mat_to_quat(m: np.ndarray) -> np.ndarray:
+    """Rotation matrix -> unit quaternion (w, x, y, z) with w >= 0."""
+    m = np.asarray(m, dtype=float)
+    t = np.trace(m)
+    if t > 0:
+        s = math.sqrt(t + 1.0) * 2
+        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0 else -q
+
+
+def bone_frame(head: Sequence[float], tail: Sequence[float], up: Sequence[float]) -> np.ndarray:
+    """Rotation matrix of a bone frame: +Y from head to tail, +Z as close to ``up`` as possible."""
+    y = np.asarray(tail, float) - np.asarray(head, float)
+    n = np.linalg.norm(y)
+    if n < 1e-9:
+        raise RigError("zero-length bone")
+    y /= n
+    u = np.asarray(up, float)
+    z = u - np.dot(u, y) * y
+    if np.linalg.norm(z) < 1e-6:
+        raise RigError("bone 'up' direction is parallel to the bone")
+    z /= np.linalg.norm(z)
+    x = np.cross(y, z)
+    return np.column_stack([x, y, z])
+
+
+# ------------------------------------------------------------------ inputs
+@dataclass
+class DofInput:
+    """A hinge in the bone frame; kp None means "from the gain table by kind"."""
+
+    name: str
+    axis: tuple[float, float, float]
+    range: tuple[float, float]
+    kp: Optional[float] = None
+    stiffness: float = 0.0
+    damping: float = 0.0
+    armature: Optional[float] = None
+
+
+@dataclass
+class BoneInput:
+    """One bone in world space, as a rig source (Blender or a script) sees it."""
+
+    name: str
+    parent: Optional[str]
+    pos: tuple[float, float, float]           # bone head, world
+    rot: np.ndarray                           # 3x3 world rotation of the bone frame (+Y along the bone)
+    length: float
+    vertices: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # world, (N, 3)
+    faces: Optional[np.ndarray] = None        # (M, 3) into vertices; None: no visual mesh
+    dofs: list[DofInput] = field(default_factory=list)
+    mass: Optional[float] = None
+    kind: str = "generic"                     # a key of GAIN_TABLE
+
+
+# Position-actuator gains (Nm/rad) per kind of joint. Source: dm_control's CMU
+# humanoid, position actuators (humanoid_CMU, V2020), mapped onto our joints;
+# the ankle raised to 800 because below about m*g*h (~670 Nm/rad for 70 kg at
+# a COM height of ~1 m) the body topples at the ankles (measured, see README).
+GAIN_TABLE = {
+    "spine": 300.0,     # CMU lowerback/upperback 300
+    "neck": 40.0,       # CMU head 40
+    "shoulder": 120.0,  # CMU humerus 120
+    "elbow": 90.0,      # CMU radius 90
+    "hip": 300.0,       # CMU femur 200-300
+    "knee": 300.0,      # CMU tibia 160, raised: a straight stance bears the body weight on it
+    "ankle": 800.0,     # CMU foot 50-120, raised (see above)
+    "toes": 20.0,       # CMU toes 20
+    "generic": 100.0,
+}
+GAINS_SOURCE = (
+    "kp per joint kind from dm_control's CMU humanoid position actuators (V2020): "
+    "spine 300, head 40, humerus 120, radius 90, femur 300, tibia 160 (raised to 300), "
+    "foot 50-120 (ankle raised to 800 > m*g*h), toes 20; kv = 2*sqrt(kp); torques clamped to +-200 Nm; "
+    "toes also carry a passive spring of 30 Nm/rad with damping 1 Nm*s/rad (paper)."
+)
+# Distal, light joints need armature to stay stable at dt = 0.005 (measured).
+ARMATURE_TABLE = {"elbow": 0.1, "neck": 0.1, "toes": 0.1, "shoulder": 0.05, "ankle": 0.05}
+
+
+def _relative(parent_pos, parent_rot, pos, rot):
+    prot = np.asarray(parent_rot, float)
+    local_pos = prot.T @ (np.asarray(pos, float) - np.asarray(parent_pos, float))
+    local_rot = prot.T @ np.asarray(rot, float)
+    return local_pos, local_rot
+
+
+def _collider_volume(c: Collider) -> float:
+    if c.type == "box":
+        return 8.0 * c.size[0] * c.size[1] * c.size[2]
+    r, h = c.size
+    return math.pi * r * r * (2 * h) + 4.0 / 3.0 * math.pi * r ** 3
+
+
+def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
+                  total_mass: Optional[float] = None, hand_site: Sequence[float] = (0, 0, 0),
+                  notes: str = "", fallback_radius: float = 0.25) -> RigSpec:
+    """Turn world-space bones into a validated RigSpec.
+
+    ``bones`` parent-first. A bone without vertices gets a capsule along its
+    length with radius ``fallback_radius * length`` (documented fallback).
+    Masses: bones with ``mass`` keep it; the rest share ``total_mass`` minus
+    the given masses in proportion to collider volume. ``hand_site`` is in the
+    right-hand body's frame.
+    """
+    by_name = {}
+    box_bodies = {getattr(roles, r) for r in BOX_ROLES}
+    bodies: list[Body] = []
+    for bone in bones:
+        if bone.name in by_name:
+            raise RigError(f"body {bone.name!r}: duplicate body name")
+        rot = np.asarray(bone.rot, float)
+        if rot.shape != (3, 3) or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-5):
+            raise RigError(f"body {bone.name!r}: bone rotation is not orthonormal (scaled or sheared?)")
+        if np.linalg.det(rot) < 0:
+            raise RigError(f"body {bone.name!r}: bone frame is mirrored (negative scale)")
+        if not bone.length > 1e-6:
+            raise RigError(f"body {bone.name!r}: bone has zero or negative length ({bone.length!r})")
+        if bone.parent is None:
+            lpos, lrot = np.asarray(bone.pos, float), rot
+        else:
+            if bone.parent not in by_name:
+                raise RigError(f"body {bone.name!r}: unknown parent {bone.parent!r} (or parent listed later)")
+            p = by_name[bone.parent]
+            lpos, lrot = _relative(p.pos, p.rot, bone.pos, rot)
+        verts_world = np.asarray(bone.vertices, float).reshape(-1, 3)
+        local = (verts_world - np.asarray(bone.pos, float)) @ rot  # world -> bone frame
+        kind = "box" if bone.name in box_bodies else "capsule"
+        if len(local):
+            try:
+                collider = colliders_from_vertices(local, kind)
+            except RigError as exc:
+                raise RigError(f"body {bone.name!r}: {exc}") from None
+        else:
+            r = max(fallback_radius * bone.length, 1e-3)
+            if kind == "box":
+                collider = Collider("box", (r, bone.length / 2, r), (0.0, bone.length / 2, 0.0))
+            else:
+                collider = colliders_from_vertices(
+                    np.array([[-r, 0, -r], [r, bone.length, r]]), "capsule")
+        mesh = None
+        if bone.faces is not None and len(local):
+            mesh = Mesh(vertices=[tuple(round(float(c), 6) for c in v) for v in local],
+                        faces=[tuple(int(i) for i in f) for f in np.asarray(bone.faces).reshape(-1, 3)])
+        dofs = []
+        for d in bone.dofs:
+            kp = d.kp if d.kp is not None else GAIN_TABLE.get(bone.kind, GAIN_TABLE["generic"])
+            arm = d.armature if d.armature is not None else ARMATURE_TABLE.get(bone.kind, 0.01)
+            dofs.append(Dof(name=d.name, axis=tuple(float(a) for a in d.axis),
+                            range=(float(d.range[0]), float(d.range[1])), kp=float(kp),
+                            stiffness=d.stiffness, damping=d.damping, armature=float(arm)))
+        body = Body(name=bone.name, parent=bone.parent, bone=bone.name,
+                    pos=tuple(float(x) for x in lpos), quat=tuple(float(x) for x in mat_to_quat(lrot)),
+                    length=float(bone.length), mass=float(bone.mass) if bone.mass else 0.0,
+                    dofs=dofs, colliders=[collider], mesh=mesh)
+        bodies.append(body)
+        by_name[bone.name] = bone
+
+    given = sum(b.mass for b in bodies)
+    free = [b for b in bodies if b.mass == 0.0]
+    if free:
+        if total_mass is None:
+            raise RigError("bodies without mass need total_mass")
+        left = total_mass - given
+        if left <= 0:
+            raise RigError(f"total mass {total_mass} kg is not more than the given masses ({given} kg)")
+        vols = np.array([_collider_volume(b.colliders[0]) for b in free])
+        for b, v in zip(free, vols):
+            b.mass = float(left * v / vols.sum())
+    spec = RigSpec(name=name, bodies=bodies, roles=roles, hand_site=tuple(float(x) for x in hand_site),
+                   gains_source=GAINS_SOURCE, notes=notes)
+    return spec.validate()

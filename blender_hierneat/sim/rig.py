@@ -226,7 +226,7 @@ def strict_json_loads(text: str, what: str = "file") -> Any:
     try:
         return json.loads(text, parse_constant=_reject)
     except json.JSONDecodeError as exc:
-        if exc.pos >= len(text.rstrip()):
+        if exc.pos >= len(text.rstrip()) - 1 or exc.msg.startswith("Unterminated string"):
             raise RigError(f"{what} JSON is truncated or incomplete (ends at line {exc.lineno})") from None
         raise RigError(f"{what} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
     except ValueError as exc:

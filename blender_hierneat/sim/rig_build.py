@@ -126,14 +126,15 @@ GAIN_TABLE = {
     "shoulder": 120.0,  # CMU humerus 120
     "elbow": 90.0,      # CMU radius 90
     "hip": 300.0,       # CMU femur 200-300
-    "knee": 300.0,      # CMU tibia 160, raised: a straight stance bears the body weight on it
+    "knee": 800.0,      # CMU tibia 160, raised: the straight-knee stance buckles below ~550 (measured)
     "ankle": 800.0,     # CMU foot 50-120, raised (see above)
     "toes": 20.0,       # CMU toes 20
     "generic": 100.0,
 }
 GAINS_SOURCE = (
     "kp per joint kind from dm_control's CMU humanoid position actuators (V2020): "
-    "spine 300, head 40, humerus 120, radius 90, femur 300, tibia 160 (raised to 300), "
+    "spine 300, head 40, humerus 120, radius 90, femur 300, tibia 160 (raised to 800: with rest-pose "
+    "targets the straight-knee stance buckled at 300 (fell at 3.6 s) and 500 (6.2 s), stood > 20 s at 600), "
     "foot 50-120 (ankle raised to 800 > m*g*h), toes 20; kv = 2*sqrt(kp); torques clamped to +-200 Nm; "
     "toes also carry a passive spring of 30 Nm/rad with damping 1 Nm*s/rad (paper)."
 )
@@ -146,6 +147,24 @@ def _relative(parent_pos, parent_rot, pos, rot):
     local_pos = prot.T @ (np.asarray(pos, float) - np.asarray(parent_pos, float))
     local_rot = prot.T @ np.asarray(rot, float)
     return local_pos, local_rot
+
+
+def _level_box(verts_world: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> Collider:
+    """Foot and toe boxes: the bounding box in a level frame (world Z up, Y along
+    the bone's heading), so the sole is flat on the floor whatever the bone's
+    tilt; returned in the bone frame."""
+    heading = rot[:, 1].copy()
+    heading[2] = 0.0
+    if np.linalg.norm(heading) < 1e-6:  # vertical bone: use its X for heading
+        heading = np.cross(rot[:, 0], [0.0, 0.0, 1.0])
+        heading = np.cross([0.0, 0.0, 1.0], heading)
+    y = heading / np.linalg.norm(heading)
+    z = np.array([0.0, 0.0, 1.0])
+    level = np.column_stack([np.cross(y, z), y, z])
+    box = colliders_from_vertices((verts_world - pos) @ level, "box")
+    to_bone = rot.T @ level
+    return Collider("box", box.size, tuple(float(x) for x in to_bone @ np.asarray(box.pos)),
+                    tuple(float(x) for x in mat_to_quat(to_bone)))
 
 
 def _collider_volume(c: Collider) -> float:
@@ -191,7 +210,10 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
         kind = "box" if bone.name in box_bodies else "capsule"
         if len(local):
             try:
-                collider = colliders_from_vertices(local, kind)
+                if kind == "box":
+                    collider = _level_box(verts_world, np.asarray(bone.pos, float), rot)
+                else:
+                    collider = colliders_from_vertices(local, kind)
             except RigError as exc:
                 raise RigError(f"body {bone.name!r}: {exc}") from None
         else:

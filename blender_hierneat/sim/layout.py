@@ -1,0 +1,157 @@
+"""The controller's ordered inputs and outputs: one definition for evolution,
+playback and the controller file.
+
+Inputs (all float64, roughly unit scale):
+  bias                      1
+  angle:<dof>               joint angle relative to the rest pose (rad)
+  velocity:<dof>            joint velocity * 0.1 (rad/s)
+  up:x|y|z                  world up direction in the pelvis frame
+  pelvis_angvel:x|y|z       pelvis angular velocity * 0.2, heading frame (rad/s)
+  com:x|y|z                 centre of mass minus the feet's midpoint, heading frame (m)
+  com_vel:x|y|z             centre-of-mass velocity * 0.5, heading frame (m/s)
+  foot_height:left|right    foot origin height above its rest height (m) * 5
+  contact:left|right        1 if the foot or its toes touch the ground, else 0
+  reach                     1 while the reaching FSM is in its "reach" phase, else 0
+  target:x|y|z              reach target minus the right shoulder, heading frame (m),
+                            0 outside the reach phase
+Outputs: one per DoF, ``target:<dof>``: the raw network sum, an offset from the
+rest angle; the PD target is ``clip(rest + output, range)``.
+
+The heading frame is the world frame turned about Z by the pelvis's yaw, so
+the inputs do not change when the character turns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mjcf import CompiledModel
+
+VELOCITY_SCALE = 0.1
+ANGVEL_SCALE = 0.2
+COM_VEL_SCALE = 0.5
+FOOT_HEIGHT_SCALE = 5.0
+CONTACT_NEWTONS = 5.0
+CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Input and output names in order; ``hash`` identifies the layout."""
+
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.outputs)
+
+    def index(self, name: str) -> int:
+        return self.inputs.index(name)
+
+    def to_dict(self) -> dict:
+        return {"inputs": list(self.inputs), "outputs": list(self.outputs)}
+
+
+def make_layout(dof_names) -> Layout:
+    xyz = ("x", "y", "z")
+    inputs = ["bias"]
+    inputs += [f"angle:{d}" for d in dof_names]
+    inputs += [f"velocity:{d}" for d in dof_names]
+    inputs += [f"up:{a}" for a in xyz]
+    inputs += [f"pelvis_angvel:{a}" for a in xyz]
+    inputs += [f"com:{a}" for a in xyz]
+    inputs += [f"com_vel:{a}" for a in xyz]
+    inputs += ["foot_height:left", "foot_height:right", "contact:left", "contact:right"]
+    inputs += list(CONTROL_INPUTS)
+    return Layout(tuple(inputs), tuple(f"target:{d}" for d in dof_names))
+
+
+def _rotate_inverse(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (B, 3) by the inverse of unit quaternions quat (B, 4) (w, x, y, z)."""
+    w = quat[:, :1]
+    u = -quat[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def heading(quat: np.ndarray, forward_axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of the yaw of a body's forward axis (its frame's ``forward_axis``), (B,)."""
+    w, x, y, z = quat.T
+    # rotate forward_axis by quat (vectorised)
+    f = np.broadcast_to(forward_axis, (len(quat), 3))
+    u = quat[:, 1:]
+    t = 2.0 * np.cross(u, f)
+    fw = f + w[:, None] * t + np.cross(u, t)
+    yaw_vec = fw[:, :2]
+    norm = np.maximum(np.linalg.norm(yaw_vec, axis=1), 1e-9)
+    # yaw measured from world -Y (the rest facing direction)
+    fx, fy = yaw_vec[:, 0] / norm, yaw_vec[:, 1] / norm
+    # angle a such that R(a) @ (0, -1) = (fx, fy): fx = sin a, fy = -cos a
+    return -fy, fx
+
+
+def to_heading(cos_a: np.ndarray, sin_a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Express world vectors v (B, 3) in the heading frame (rotate by -yaw about Z)."""
+    x = cos_a * v[:, 0] + sin_a * v[:, 1]
+    y = -sin_a * v[:, 0] + cos_a * v[:, 1]
+    return np.stack([x, y, v[:, 2]], axis=1)
+
+
+class InputBuilder:
+    """Computes the layout's inputs for a batch of simulations from their state.
+
+    Arrays: qpos (B, nq), qvel (B, nv), sensordata (B, nsensordata),
+    reach (B,), target (B, 3) world. Returns (B, n_inputs) float64.
+    """
+
+    def __init__(self, cm: CompiledModel, layout: Layout):
+        self.cm = cm
+        self.layout = layout
+        s = cm.sensor
+        self.s = s
+        self.rest_foot_z = np.array([cm.rest_sensor[s["left_foot_pos"]][2], cm.rest_sensor[s["right_foot_pos"]][2]])
+        # the pelvis frame's axis that points forward at rest (world -Y)
+        pq = cm.rest_sensor[s["pelvis_quat"]][None, :]
+        self.pelvis_forward = _rotate_inverse(pq, np.array([[0.0, -1.0, 0.0]]))[0]
+
+    def __call__(self, qpos, qvel, sensordata, reach, target) -> np.ndarray:
+        cm, s = self.cm, self.s
+        B = len(qpos)
+        out = np.empty((B, self.layout.n_inputs))
+        n = len(cm.dof_qpos)
+        out[:, 0] = 1.0
+        out[:, 1:1 + n] = qpos[:, cm.dof_qpos]
+        out[:, 1 + n:1 + 2 * n] = qvel[:, cm.dof_qvel] * VELOCITY_SCALE
+        k = 1 + 2 * n
+        pq = sensordata[:, s["pelvis_quat"]]
+        up = np.zeros((B, 3))
+        up[:, 2] = 1.0
+        out[:, k:k + 3] = _rotate_inverse(pq, up)
+        c, sn = heading(pq, self.pelvis_forward)
+        out[:, k + 3:k + 6] = to_heading(c, sn, sensordata[:, s["pelvis_angvel"]]) * ANGVEL_SCALE
+        feet_mid = 0.5 * (sensordata[:, s["left_foot_pos"]] + sensordata[:, s["right_foot_pos"]])
+        out[:, k + 6:k + 9] = to_heading(c, sn, sensordata[:, s["com"]] - feet_mid)
+        out[:, k + 9:k + 12] = to_heading(c, sn, sensordata[:, s["com_vel"]]) * COM_VEL_SCALE
+        out[:, k + 12] = (sensordata[:, s["left_foot_pos"]][:, 2] - self.rest_foot_z[0]) * FOOT_HEIGHT_SCALE
+        out[:, k + 13] = (sensordata[:, s["right_foot_pos"]][:, 2] - self.rest_foot_z[1]) * FOOT_HEIGHT_SCALE
+        left = sensordata[:, s["left_foot_touch"]][:, 0] + sensordata[:, s["left_toes_touch"]][:, 0]
+        right = sensordata[:, s["right_foot_touch"]][:, 0] + sensordata[:, s["right_toes_touch"]][:, 0]
+        out[:, k + 14] = left > CONTACT_NEWTONS
+        out[:, k + 15] = right > CONTACT_NEWTONS
+        reach = np.asarray(reach, float)
+        out[:, k + 16] = reach
+        rel = to_heading(c, sn, np.asarray(target, float) - sensordata[:, s["shoulder_pos"]])
+        out[:, k + 17:k + 20] = rel * reach[:, None]
+        return out
+
+
+def targets_from_outputs(cm: CompiledModel, outputs: np.ndarray) -> np.ndarray:
+    """PD targets (B, nu) from network outputs: clip(rest + output, joint range)."""
+    return np.clip(outputs, cm.ctrl_lo, cm.ctrl_hi)

@@ -1,0 +1,205 @@
+"""Lock-stepped episodes of a whole population (or one controller) in ``mujoco.batch.Batch``.
+
+One code path for training and playback: the population's networks are
+evaluated in one numpy pass per control step, MuJoCo steps every live
+simulation ``substeps`` times in C across threads, and an individual stops
+the moment it fails (early termination). Playback runs the same code with
+one simulation, so a saved controller reproduces its training episode bit
+for bit.
+
+Guards: the loop counts control steps (never reads ``data.time``, which
+jumps back when MuJoCo auto-resets a diverged state); after each control
+step every live simulation is checked for non-finite state, MuJoCo warnings
+and MuJoCo errors, and any such simulation fails with fitness 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .layout import InputBuilder, Layout, heading, targets_from_outputs
+from .mjcf import CompiledModel
+from .tasks import OBJECTIVES, PHASE_REACH, Schedule, TaskSettings, fitness_fw
+
+FAIL_NONE, FAIL_FELL, FAIL_COM, FAIL_POSE, FAIL_DIVERGED = 0, 1, 2, 3, 4
+FAIL_NAMES = {FAIL_NONE: "none", FAIL_FELL: "fell", FAIL_COM: "com", FAIL_POSE: "pose",
+              FAIL_DIVERGED: "diverged"}
+
+
+@dataclass
+class EpisodeResult:
+    """Per individual (B,): fitness (eq. 6), control steps survived, why it stopped,
+    each objective's error, and the reach error at the end of each reach phase."""
+
+    fitness: np.ndarray
+    survived: np.ndarray
+    failure: np.ndarray
+    errors: dict
+    reach_end_errors: list = field(default_factory=list)   # per individual: list of m
+    pose_rms_end: Optional[np.ndarray] = None               # rad, over J, at the last step
+    record: Optional[dict] = None                           # playback: arrays per control step
+
+
+def _rotate_z(cos_a, sin_a, v):
+    """Rotate heading-frame vectors v (B, 3) into the world by yaw (cos_a, sin_a) (B,)."""
+    x = cos_a * v[:, 0] - sin_a * v[:, 1]
+    y = sin_a * v[:, 0] + cos_a * v[:, 1]
+    return np.stack([x, y, v[:, 2]], axis=1)
+
+
+class EpisodeRunner:
+    """Runs episodes of B individuals on one compiled model, reusing a Batch per B."""
+
+    def __init__(self, cm: CompiledModel, layout: Layout, nthread: int = 0):
+        self.cm = cm
+        self.layout = layout
+        self.nthread = nthread
+        self.inputs = InputBuilder(cm, layout)
+        self._batches: dict[int, object] = {}
+        s = cm.sensor
+        rest = cm.rest_sensor
+        self.rest_head_z = float(rest[s["head_pos"]][2])
+        self.rest_com_z = float(rest[s["com"]][2])
+        self.rest_feet_z = np.array([rest[s["left_foot_pos"]][2], rest[s["right_foot_pos"]][2]])
+        self.rest_hand_rel = (rest[s["hand_pos"]] - rest[s["shoulder_pos"]]).copy()
+        self.substeps = cm.settings.substeps
+        self.control_hz = cm.settings.control_hz
+
+    def _batch(self, n: int):
+        import mujoco.batch
+
+        b = self._batches.get(n)
+        if b is None:
+            b = mujoco.batch.Batch(self.cm.model, n, nthread=self.nthread)
+            for name in ("qpos", "qvel", "ctrl", "xfrc_applied", "sensordata", "actuator_force", "xpos", "xquat"):
+                b.bind(name)
+            self._batches[n] = b
+        return b
+
+    def run(self, net, n: int, task: TaskSettings, schedule: Schedule, *, record: bool = False,
+            terminate: bool = True) -> EpisodeResult:
+        """Run one episode of ``n`` individuals; ``net.activate(x (n, n_in)) -> (n, n_out)``."""
+        import mujoco.batch
+
+        cm, s = self.cm, self.cm.sensor
+        b = self._batch(n)
+        b.reset(keyframe=0)
+        qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        xfrc, sens, force = b.bind("xfrc_applied"), b.bind("sensordata"), b.bind("actuator_force")
+        xfrc[...] = 0.0
+        K = schedule.control_steps
+        alive = np.ones(n, bool)
+        survived = np.zeros(n, np.int64)
+        failure = np.zeros(n, np.int8)
+        sums = {k: np.zeros(n) for k in OBJECTIVES}
+        warn0 = b.warning[:, :, 1].sum(axis=1).copy()
+
+        dof_names = cm.spec.dof_names
+        J = task.pose_dofs if task.pose_dofs is not None else dof_names
+        jmask = np.array([d in J for d in dof_names])
+        pose_target = np.array([task.target_pose.get(d, 0.0) for d in dof_names])
+        pelvis = cm.pelvis_body
+        pelvis_forward = self.inputs.pelvis_forward
+
+        reach_world = np.zeros((n, 3))
+        reach_end: list[list[float]] = [[] for _ in range(n)]
+        prev_phase = 0
+        recorded = {"xpos": [], "xquat": [], "qpos": [], "phase": [], "target": [], "force": []} if record else None
+        pose_sq = np.zeros(n)
+
+        for k in range(K):
+            phase = int(schedule.phase[k])
+            pq = sens[:, s["pelvis_quat"]]
+            cos_a, sin_a = heading(pq, pelvis_forward)
+            shoulder = sens[:, s["shoulder_pos"]]
+            if phase == PHASE_REACH and prev_phase != PHASE_REACH:
+                reach_world = shoulder + _rotate_z(cos_a, sin_a, np.broadcast_to(schedule.target_rel[k], (n, 3)))
+            reach_flag = np.full(n, float(phase == PHASE_REACH))
+            x = self.inputs(qpos, qvel, sens, reach_flag, reach_world)
+            ctrl[...] = targets_from_outputs(cm, net.activate(x))
+            f = schedule.force_at(k)
+            xfrc[:, pelvis, :3] = f
+            ids = np.flatnonzero(alive)
+            if len(ids) == 0:
+                break
+            try:
+                b.step(ids=ids, nstep=self.substeps)
+            except mujoco.batch.SimulationError as exc:
+                bad = np.asarray(exc.ids)
+                alive[bad] = False
+                failure[bad] = FAIL_DIVERGED
+            warn = b.warning[:, :, 1].sum(axis=1)
+            finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
+            diverged = alive & ((warn > warn0) | ~finite)
+            failure[diverged] = FAIL_DIVERGED
+            alive &= ~diverged
+
+            # per-step errors, for the live individuals
+            theta = qpos[:, cm.dof_qpos]
+            d = (theta - pose_target) * jmask
+            pose_sq = np.sum(d * d, axis=1)
+            com = sens[:, s["com"]]
+            feet_mid = 0.5 * (sens[:, s["left_foot_pos"]] + sens[:, s["right_foot_pos"]])
+            com_target = np.concatenate([feet_mid[:, :2], np.full((n, 1), self.rest_com_z)], axis=1)
+            com_sq = np.sum((com - com_target) ** 2, axis=1)
+            feet_z = np.stack([sens[:, s["left_foot_pos"]][:, 2], sens[:, s["right_foot_pos"]][:, 2]], axis=1)
+            feet_sq = np.sum((feet_z - self.rest_feet_z) ** 2, axis=1)
+            hand = sens[:, s["hand_pos"]]
+            if phase == PHASE_REACH:
+                hand_goal = reach_world
+            else:
+                hand_goal = sens[:, s["shoulder_pos"]] + _rotate_z(cos_a, sin_a, np.broadcast_to(self.rest_hand_rel, (n, 3)))
+            reach_dist = np.linalg.norm(hand - hand_goal, axis=1)
+            torque_sq = np.sum(force * force, axis=1)
+
+            if phase == PHASE_REACH and (k + 1 == K or schedule.phase[k + 1] != PHASE_REACH):
+                for i in np.flatnonzero(alive):
+                    reach_end[i].append(float(np.linalg.norm(hand[i] - reach_world[i])))
+
+            live = alive.copy()
+            sums["rest_pose"][live] += pose_sq[live]
+            sums["com"][live] += com_sq[live]
+            sums["feet"][live] += feet_sq[live]
+            sums["reach"][live] += reach_dist[live]
+            sums["torque"][live] += torque_sq[live]
+            sums["rest_pose_end"][live] = pose_sq[live]
+
+            if terminate:
+                head_z = sens[:, s["head_pos"]][:, 2]
+                fell = live & (head_z < self.rest_head_z - task.fall_head_drop)
+                failure[fell & (failure == 0)] = FAIL_FELL
+                bad_com = np.zeros(n, bool)
+                if task.max_com_error is not None:
+                    bad_com = live & (np.linalg.norm((com - com_target)[:, :2], axis=1) > task.max_com_error)
+                    failure[bad_com & (failure == 0)] = FAIL_COM
+                bad_pose = np.zeros(n, bool)
+                if task.max_pose_rms is not None:
+                    bad_pose = live & (np.sqrt(pose_sq / max(jmask.sum(), 1)) > task.max_pose_rms)
+                    failure[bad_pose & (failure == 0)] = FAIL_POSE
+                alive &= ~(fell | bad_com | bad_pose)
+            survived[alive] += 1
+            if record:
+                recorded["xpos"].append(np.array(b.bind("xpos")))
+                recorded["xquat"].append(np.array(b.bind("xquat")))
+                recorded["qpos"].append(qpos.copy())
+                recorded["phase"].append(phase)
+                recorded["target"].append(reach_world.copy() if phase == PHASE_REACH else hand_goal.copy())
+                recorded["force"].append(f.copy())
+            prev_phase = phase
+
+        steps = np.maximum(survived, 1)
+        errors = {key: sums[key] / steps for key in ("rest_pose", "com", "feet", "reach", "torque")}
+        errors["rest_pose_end"] = sums["rest_pose_end"].copy()
+        for key in errors:
+            errors[key] = np.where(survived > 0, errors[key], np.inf)
+        fitness = fitness_fw(errors, task, survived, K)
+        fitness[failure == FAIL_DIVERGED] = 0.0
+        rms = np.sqrt(pose_sq / max(int(jmask.sum()), 1))
+        result = EpisodeResult(fitness=fitness, survived=survived, failure=failure, errors=errors,
+                               reach_end_errors=reach_end, pose_rms_end=rms)
+        if record:
+            result.record = {k: np.array(v) for k, v in recorded.items()}
+        return result

@@ -1,0 +1,253 @@
+"""The motor tasks of the paper: objectives (eq. 1-5), fitness (eq. 6), pushes, reach FSM.
+
+Every quantity is a named setting with a documented default. Errors are
+accumulated per control step (50 Hz) and averaged over the steps survived, so
+their size does not depend on the episode length; each error ``E`` enters
+equation 6 as ``x = E / scale`` so that one unit of ``x`` means "clearly off"
+for every objective:
+
+    f_W = 100 * (dt / T) * prod over (x, w) in W of (1 + w / (1 + x))
+
+Objectives (all >= 0):
+  rest_pose       mean over steps of sum_j (theta_j - target_j)^2 over the task's DoFs (rad^2)   eq. 1
+  rest_pose_end   the same sum at the last step                                                  eq. 1 (end)
+  com             mean of |c - c_target|^2, c_target over the feet's midpoint at rest COM height  eq. 2
+  feet            mean of the squared heights of both feet above their rest height (m^2)          eq. 3
+  reach           mean hand distance to the target (reach phase) or rest hand (return phase) (m)  eq. 4
+  torque          mean of sum_j tau_j^2 (N^2 m^2)                                                 eq. 5
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Optional
+
+import numpy as np
+
+OBJECTIVES = ("rest_pose", "rest_pose_end", "com", "feet", "reach", "torque")
+TASKS = ("posing", "standing", "reaching")
+
+# reach FSM phases
+PHASE_REACH = 1
+PHASE_RETURN = 0
+
+
+@dataclass
+class PushSettings:
+    """Random horizontal pushes at the pelvis's centre of mass."""
+
+    force_min: float = 50.0      # N
+    force_max: float = 150.0     # N
+    duration_min: float = 0.1    # s
+    duration_max: float = 0.2    # s
+    interval: float = 2.0        # s between push starts
+    first: float = 1.0           # s, first push start
+
+
+@dataclass
+class ReachSettings:
+    """The reach FSM and where its targets come from (relative to the right shoulder,
+    heading frame: x left, y back, z up; the character faces -y)."""
+
+    reach_seconds: float = 2.0
+    return_seconds: float = 2.0
+    first_phase_seconds: float = 0.5    # settle in "return" before the first reach
+    distance_min: float = 0.35           # m from the shoulder
+    distance_max: float = 0.55
+    azimuth_deg: tuple[float, float] = (-40.0, 20.0)    # 0 = straight ahead, + = towards the body's centre
+    elevation_deg: tuple[float, float] = (-40.0, 20.0)  # 0 = shoulder height
+
+
+@dataclass
+class TaskSettings:
+    """One module's task: episode length, objectives with weights and scales, failure thresholds."""
+
+    name: str
+    seconds: float
+    weights: dict = field(default_factory=dict)          # objective -> w
+    scales: dict = field(default_factory=dict)           # objective -> error that counts as x = 1
+    pose_dofs: Optional[list] = None                     # the set J (None: every DoF)
+    target_pose: dict = field(default_factory=dict)      # dof -> target angle (rad); others 0 (rest)
+    fall_head_drop: float = 0.35                         # m below the rest head height: failed
+    max_com_error: float = 0.30                          # m from the COM target: failed (None: off)
+    max_pose_rms: Optional[float] = None                 # rad, per-step RMS over J: failed
+    pushes: Optional[PushSettings] = None
+    reach: Optional[ReachSettings] = None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TaskSettings":
+        d = dict(d)
+        if d.get("pushes") is not None:
+            d["pushes"] = PushSettings(**d["pushes"])
+        if d.get("reach") is not None:
+            r = dict(d["reach"])
+            r["azimuth_deg"] = tuple(r["azimuth_deg"])
+            r["elevation_deg"] = tuple(r["elevation_deg"])
+            d["reach"] = ReachSettings(**r)
+        t = cls(**d)
+        t.validate()
+        return t
+
+    def validate(self) -> None:
+        if self.name not in TASKS:
+            raise ValueError(f"unknown task {self.name!r}; tasks are {', '.join(TASKS)}")
+        if not (self.seconds > 0 and math.isfinite(self.seconds)):
+            raise ValueError(f"task {self.name}: seconds must be positive")
+        for k, w in self.weights.items():
+            if k not in OBJECTIVES:
+                raise ValueError(f"task {self.name}: unknown objective {k!r}")
+            if not (w >= 0 and math.isfinite(w)):
+                raise ValueError(f"task {self.name}: weight of {k} must be >= 0")
+            if not (self.scales.get(k, 0) > 0):
+                raise ValueError(f"task {self.name}: objective {k} needs a positive scale")
+
+
+# The posing target: arms lowered towards the body, elbows and neck a little bent.
+DEFAULT_TARGET_POSE = {
+    "shoulder_r_z": 0.5, "shoulder_l_z": -0.5,
+    "elbow_r": 0.35, "elbow_l": 0.35,
+    "neck_x": 0.15,
+}
+DEFAULT_SCALES = {
+    "rest_pose": 0.02,        # rad^2 summed over J: an RMS of ~0.025 rad over 31 DoFs
+    "rest_pose_end": 0.02,
+    "com": 0.0025,            # (5 cm)^2
+    "feet": 0.0004,           # (2 cm)^2
+    "reach": 0.05,            # 5 cm
+    "torque": 3.0e4,          # (~30 Nm)^2 summed over 31 DoFs
+}
+
+
+def default_task(name: str) -> TaskSettings:
+    """The defaults for one module: posing < standing < reaching, each adding objectives."""
+    if name == "posing":
+        return TaskSettings(name="posing", seconds=3.0, weights={"rest_pose": 1.0, "rest_pose_end": 2.0},
+                            scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE))
+    if name == "standing":
+        return TaskSettings(name="standing", seconds=6.0,
+                            weights={"rest_pose": 1.0, "rest_pose_end": 1.0, "com": 1.0, "feet": 1.0},
+                            scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
+                            pushes=PushSettings())
+    if name == "reaching":
+        return TaskSettings(name="reaching", seconds=8.5,
+                            weights={"rest_pose": 0.5, "rest_pose_end": 0.5, "com": 1.0, "feet": 1.0,
+                                     "reach": 3.0, "torque": 0.5},
+                            scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
+                            pose_dofs=None, reach=ReachSettings())
+    raise ValueError(f"unknown task {name!r}; tasks are {', '.join(TASKS)}")
+
+
+def fitness_fw(errors: dict, task: TaskSettings, survived_steps, total_steps: int) -> np.ndarray:
+    """Equation 6 for a batch: errors[objective] (B,), survived_steps (B,) -> fitness (B,).
+
+    Non-finite errors count as failure (fitness 0)."""
+    steps = np.asarray(survived_steps, float)
+    f = 100.0 * steps / float(total_steps)
+    for name, w in task.weights.items():
+        x = np.asarray(errors[name], float) / task.scales[name]
+        x = np.where(np.isfinite(x), np.maximum(x, 0.0), np.inf)
+        f = f * (1.0 + w / (1.0 + x))
+    return np.where(np.isfinite(f), f, 0.0)
+
+
+def fitness_max(task: TaskSettings) -> float:
+    """The fitness of a perfect individual (all errors 0, whole episode)."""
+    return float(100.0 * np.prod([1.0 + w for w in task.weights.values()]))
+
+
+# ---------------------------------------------------------------- schedules
+@dataclass
+class Push:
+    start_step: int      # control step at which it starts
+    steps: int           # control steps it lasts
+    force: tuple         # world (fx, fy, 0), N
+
+
+@dataclass
+class Schedule:
+    """What happens to the character in one episode: pushes and reach targets, per control step."""
+
+    control_steps: int
+    pushes: list
+    phase: np.ndarray            # (control_steps,) PHASE_REACH or PHASE_RETURN
+    target_rel: np.ndarray       # (control_steps, 3) target relative to the shoulder, heading frame at rest
+
+    def force_at(self, k: int) -> np.ndarray:
+        f = np.zeros(3)
+        for p in self.pushes:
+            if p.start_step <= k < p.start_step + p.steps:
+                f += p.force
+        return f
+
+    def to_events(self, control_hz: float) -> list:
+        events = [{"time": p.start_step / control_hz, "type": "push", "force": list(map(float, p.force)),
+                   "duration": p.steps / control_hz} for p in self.pushes]
+        prev = None
+        for k, ph in enumerate(self.phase):
+            if ph != prev:
+                events.append({"time": k / control_hz, "type": "fsm",
+                               "state": "reach" if ph == PHASE_REACH else "return",
+                               "target_rel_shoulder": [float(v) for v in self.target_rel[k]]})
+                prev = ph
+        return sorted(events, key=lambda e: e["time"])
+
+
+def sample_push_list(rng: np.random.Generator, p: PushSettings, seconds: float, control_hz: float) -> list:
+    pushes = []
+    t = p.first
+    while t < seconds:
+        mag = rng.uniform(p.force_min, p.force_max)
+        dur = rng.uniform(p.duration_min, p.duration_max)
+        ang = rng.uniform(0, 2 * math.pi)
+        pushes.append(Push(start_step=int(round(t * control_hz)), steps=max(1, int(round(dur * control_hz))),
+                           force=(mag * math.cos(ang), mag * math.sin(ang), 0.0)))
+        t += p.interval
+    return pushes
+
+
+def sample_reach_target(rng: np.random.Generator, r: ReachSettings) -> np.ndarray:
+    """A target relative to the right shoulder, in front of the character (heading frame)."""
+    d = rng.uniform(r.distance_min, r.distance_max)
+    az = math.radians(rng.uniform(*r.azimuth_deg))
+    el = math.radians(rng.uniform(*r.elevation_deg))
+    # forward is -y; positive azimuth turns towards the body's centre (+x for the right arm)
+    return np.array([d * math.cos(el) * math.sin(az), -d * math.cos(el) * math.cos(az), d * math.sin(el)])
+
+
+def make_schedule(task: TaskSettings, control_hz: float, seed: int, *, seconds: Optional[float] = None,
+                  pushes: Optional[bool] = None) -> Schedule:
+    """The pushes and reach phases of one episode, from a seed (the same seed, the same episode)."""
+    seconds = task.seconds if seconds is None else seconds
+    n = int(round(seconds * control_hz))
+    rng = np.random.default_rng(seed)
+    push_list = []
+    if task.pushes is not None and (pushes is None or pushes):
+        push_list = sample_push_list(rng, task.pushes, seconds, control_hz)
+    elif pushes and task.pushes is None:
+        push_list = sample_push_list(rng, PushSettings(), seconds, control_hz)
+    phase = np.full(n, PHASE_RETURN, dtype=np.int8)
+    target = np.zeros((n, 3))
+    if task.reach is not None:
+        tgt = np.zeros(3)
+        for k in range(n):
+            phase[k] = fsm_phase(k, control_hz, task.reach)
+            if phase[k] == PHASE_REACH:
+                if k == 0 or phase[k - 1] != PHASE_REACH:
+                    tgt = sample_reach_target(rng, task.reach)
+                target[k] = tgt
+    return Schedule(control_steps=n, pushes=push_list, phase=phase, target_rel=target)
+
+
+def fsm_phase(step: int, control_hz: float, r: ReachSettings) -> int:
+    """The reach FSM at a control step: "return" for ``first_phase_seconds``, then
+    "reach" and "return" alternating (``reach_seconds``, ``return_seconds``)."""
+    first = int(round(r.first_phase_seconds * control_hz))
+    reach = int(round(r.reach_seconds * control_hz))
+    back = int(round(r.return_seconds * control_hz))
+    if step < first:
+        return PHASE_RETURN
+    return PHASE_REACH if (step - first) % (reach + back) < reach else PHASE_RETURN

@@ -1,0 +1,169 @@
+"""Trajectory -> Blender action on the armature (``hierneat.bake``).
+
+F-curves are filled with ``keyframe_points.add`` + ``foreach_set`` (linear
+interpolation; two orders of magnitude faster than ``keyframe_insert``).
+Blender 4.4+ stores F-curves in a channelbag of an action slot
+(``bpy_extras.anim_utils.action_ensure_channelbag_for_slot``; 5.0 has no
+``Action.fcurves``); older versions use the legacy ``action.fcurves``.
+
+Keys land on the scene's frames ``frame_start..frame_end`` at the scene's fps:
+frame ``frame_start + k`` shows the trajectory at time ``k / fps``
+(linear / normalised-linear interpolation between trajectory frames when the
+rates differ). Frames past the end of the trajectory are not keyed.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import bpy
+import numpy as np
+
+from ..sim.trajectory import Trajectory, TrajectoryError, make_continuous
+
+_LEGACY = not (bpy.app.version >= (4, 4, 0))
+
+
+def scene_fps(scene: bpy.types.Scene) -> float:
+    return scene.render.fps / scene.render.fps_base
+
+
+def sample_frames(traj: Trajectory, frame_start: int, frame_end: int, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(scene frame numbers, trajectory sample positions)`` for the frames the trajectory covers."""
+    if frame_end < frame_start:
+        raise TrajectoryError(f"the frame range {frame_start}..{frame_end} is empty")
+    frames = np.arange(frame_start, frame_end + 1, dtype=np.float64)
+    pos = (frames - frame_start) * (traj.fps / fps)
+    keep = pos <= traj.frame_count - 1 + 1e-9
+    return frames[keep], pos[keep]
+
+
+def _resample(values: np.ndarray, pos: np.ndarray, quaternion: bool) -> np.ndarray:
+    i0 = np.clip(np.floor(pos + 1e-9).astype(np.int64), 0, len(values) - 1)
+    i1 = np.minimum(i0 + 1, len(values) - 1)
+    t = (pos - i0)[:, None]
+    if np.all(t < 1e-9):
+        return values[i0]
+    a, b = values[i0], values[i1]
+    if quaternion:
+        b = np.where(np.sum(a * b, axis=1, keepdims=True) < 0, -b, b)
+    out = a * (1 - t) + b * t
+    if quaternion:
+        out /= np.linalg.norm(out, axis=1, keepdims=True)
+    return out
+
+
+def _fcurve_factory(obj: bpy.types.Object, action: bpy.types.Action):
+    """A function ``new(data_path, index, group) -> FCurve`` for this Blender version."""
+    if _LEGACY:
+        obj.animation_data.action = action
+
+        def new_legacy(path: str, index: int, group: str):
+            return action.fcurves.new(path, index=index, action_group=group)
+
+        return new_legacy
+
+    from bpy_extras import anim_utils
+
+    slot = action.slots.new(id_type="OBJECT", name=obj.name)
+    obj.animation_data.action = action
+    obj.animation_data.action_slot = slot
+    channelbag = anim_utils.action_ensure_channelbag_for_slot(action, slot)
+    groups: dict[str, bpy.types.ActionGroup] = {}
+
+    def new_slotted(path: str, index: int, group: str):
+        fc = channelbag.fcurves.new(path, index=index)
+        if group not in groups:
+            groups[group] = channelbag.groups.get(group) or channelbag.groups.new(group)
+        fc.group = groups[group]
+        return fc
+
+    return new_slotted
+
+
+_LINEAR = None
+
+
+def _fill(fc, frames: np.ndarray, values: np.ndarray) -> None:
+    global _LINEAR
+    if _LINEAR is None:
+        _LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
+    n = len(frames)
+    co = np.empty(2 * n, dtype=np.float32)
+    co[0::2] = frames
+    co[1::2] = values
+    kp = fc.keyframe_points
+    kp.add(n)
+    kp.foreach_set("co", co)
+    kp.foreach_set("interpolation", np.full(n, _LINEAR, dtype=np.int32))
+    fc.update()
+
+
+def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_start: Optional[int] = None,
+                    frame_end: Optional[int] = None, fps: Optional[float] = None,
+                    scene: Optional[bpy.types.Scene] = None) -> bpy.types.Action:
+    """Key ``traj`` onto ``armature_obj`` as a new action (assigned to it) and return the action.
+
+    Defaults: the scene's frame range and fps (``scene`` default: the context
+    scene). Bones driven by the trajectory get quaternion rotation mode; the
+    root bone also gets location keys (the world displacement taken into the
+    armature's and the bone's rest frame, so scaled and rotated armature
+    objects work). Other pose bones are reset to rest so they do not add to it.
+    Raises TrajectoryError when a bone is missing or nothing is left to key.
+    """
+    if armature_obj is None or armature_obj.type != "ARMATURE":
+        raise TrajectoryError("bake needs an armature object")
+    scene = scene or bpy.context.scene
+    frame_start = scene.frame_start if frame_start is None else int(frame_start)
+    frame_end = scene.frame_end if frame_end is None else int(frame_end)
+    fps = scene_fps(scene) if fps is None else float(fps)
+    pose = armature_obj.pose
+    missing = [b.bone for b in traj.bodies if b.bone not in pose.bones]
+    if missing:
+        raise TrajectoryError(f"armature {armature_obj.name!r} has no bone(s) {', '.join(missing)} "
+                              f"that the trajectory drives")
+    if traj.frame_count == 0:
+        raise TrajectoryError("the trajectory has no frames")
+    frames, pos = sample_frames(traj, frame_start, frame_end, fps)
+    if not len(frames):
+        raise TrajectoryError("no frame of the scene range falls inside the trajectory")
+
+    driven = {b.bone for b in traj.bodies}
+    for pb in pose.bones:
+        pb.rotation_mode = "QUATERNION" if pb.name in driven else pb.rotation_mode
+        if pb.name not in driven:
+            pb.location = (0.0, 0.0, 0.0)
+            pb.rotation_quaternion = (1.0, 0.0, 0.0, 0.0)
+            pb.rotation_euler = (0.0, 0.0, 0.0)
+            pb.scale = (1.0, 1.0, 1.0)
+
+    # Root displacement: world -> armature space (undo object rotation and scale) -> bone rest frame.
+    root_bone = armature_obj.data.bones[traj.root_bone]
+    world_to_arm = np.linalg.inv(np.array(armature_obj.matrix_world, dtype=np.float64)[:3, :3])
+    rest = np.array(root_bone.matrix_local, dtype=np.float64)[:3, :3]
+    delta_arm = _resample(traj.root_translation, pos, False) @ world_to_arm.T
+    # Local location: in the bone's rest frame; otherwise in its parent's (the armature's for a
+    # top bone). Any parent of the root body is a merged bone and stays at rest. Row-wise rest.T @ d.
+    if root_bone.use_local_location:
+        location = delta_arm @ rest
+    elif root_bone.parent is not None:
+        location = delta_arm @ np.array(root_bone.parent.matrix_local, dtype=np.float64)[:3, :3]
+    else:
+        location = delta_arm
+
+    armature_obj.animation_data_create()
+    action = bpy.data.actions.new(f"{armature_obj.name}_hierneat")
+    new_fcurve = _fcurve_factory(armature_obj, action)
+    root_name = traj.root_bone
+    for k in range(3):
+        _fill(new_fcurve(f'pose.bones["{_escape(root_name)}"].location', k, root_name), frames, location[:, k])
+    for body in traj.bodies:
+        q = make_continuous(_resample(traj.rotations[body.bone], pos, True))
+        path = f'pose.bones["{_escape(body.bone)}"].rotation_quaternion'
+        for k in range(4):
+            _fill(new_fcurve(path, k, body.bone), frames, q[:, k])
+    return action
+
+
+def _escape(name: str) -> str:
+    return bpy.utils.escape_identifier(name)

@@ -1,0 +1,192 @@
+"""The ``hierneat.*`` operators: the public API for scripts and the panel.
+
+Every operator turns its failure into ``self.report({'ERROR'}, message)`` and
+returns ``{'CANCELLED'}``; warnings (fallback colliders, renamed bodies...) are
+reported as ``{'WARNING'}``. An unexpected exception is reported too (with the
+traceback on the console), never left to break the UI.
+"""
+
+from __future__ import annotations
+
+import os
+import traceback
+from typing import Callable
+
+import bpy
+from bpy.props import EnumProperty, StringProperty
+from bpy_extras.io_utils import ExportHelper
+
+from ..sim.rig import ROLE_NAMES, RigError, RigSpec, atomic_write_text
+from ..sim.rig_files import DEFAULT_RIG, find_rig
+from ..sim.trajectory import Trajectory, TrajectoryError
+from . import bake as bake_mod
+from . import export as export_mod
+from .props import import_options
+from .rig_create import build_armature
+from .rig_extract import extract_rigspec, find_armature
+
+USER_ERRORS = (RigError, TrajectoryError, OSError)
+
+
+def _run(op: bpy.types.Operator, fn: Callable[[], set[str]]) -> set[str]:
+    try:
+        return fn()
+    except USER_ERRORS as exc:
+        op.report({"ERROR"}, str(exc))
+    except Exception as exc:  # a bug: tell the user, keep Blender running
+        traceback.print_exc()
+        op.report({"ERROR"}, f"HierNEAT internal error ({type(exc).__name__}: {exc}); see the console")
+    return {"CANCELLED"}
+
+
+def _warn(op: bpy.types.Operator, warnings: list[str]) -> None:
+    for w in warnings:
+        op.report({"WARNING"}, w)
+
+
+def build_mjcf_or_none():
+    """``sim.mjcf.build_mjcf`` if this version has it, else None."""
+    try:
+        from ..sim.mjcf import build_mjcf
+    except ImportError:
+        return None
+    return build_mjcf
+
+
+class HIERNEAT_OT_add_humanoid(bpy.types.Operator):
+    """Add a character from a RigSpec: an armature with one mesh per body"""
+
+    bl_idname = "hierneat.add_humanoid"
+    bl_label = "Add Humanoid"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filepath: StringProperty(name="Rig File", subtype="FILE_PATH", default="",
+                             description="RigSpec JSON; empty: the scene's rig file, else the default humanoid")
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        def go() -> set[str]:
+            name = self.filepath or context.scene.hierneat.rig.rig_file or DEFAULT_RIG
+            path = find_rig(bpy.path.abspath(name))
+            spec = RigSpec.load(path)
+            obj = build_armature(context, spec)
+            rig = context.scene.hierneat.rig
+            for role in ROLE_NAMES:
+                setattr(rig, f"role_{role}", spec.body(getattr(spec.roles, role)).bone)
+            self.report({"INFO"}, f"added {obj.name!r}: {len(spec.bodies)} bodies, {len(spec.dofs)} DoFs")
+            return {"FINISHED"}
+
+        return _run(self, go)
+
+
+class HIERNEAT_OT_guess_roles(bpy.types.Operator):
+    """Fill the role fields from the active armature's bone names"""
+
+    bl_idname = "hierneat.guess_roles"
+    bl_label = "Guess Roles"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        def go() -> set[str]:
+            rig = context.scene.hierneat.rig
+            options = import_options(rig)
+            options.roles = {}
+            spec, warnings = extract_rigspec(context, find_armature(context), options)
+            _warn(self, warnings)
+            for role in ROLE_NAMES:
+                setattr(rig, f"role_{role}", spec.body(getattr(spec.roles, role)).bone)
+            self.report({"INFO"}, "roles guessed from the bone names; check them in the panel")
+            return {"FINISHED"}
+
+        return _run(self, go)
+
+
+class HIERNEAT_OT_export_mjcf(bpy.types.Operator, ExportHelper):
+    """Export the active armature as a MuJoCo model (.xml) or a RigSpec (.json)"""
+
+    bl_idname = "hierneat.export_mjcf"
+    bl_label = "Export MJCF"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".xml"
+    filter_glob: StringProperty(default="*.xml;*.json", options={"HIDDEN"})
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        def go() -> set[str]:
+            path = bpy.path.abspath(self.filepath or context.scene.hierneat.rig.mjcf_path)
+            if not path:
+                raise RigError("no file path given")
+            spec, warnings = extract_rigspec(context, find_armature(context),
+                                             import_options(context.scene.hierneat.rig))
+            _warn(self, warnings)
+            if path.lower().endswith(".json"):
+                spec.save(path)
+                what = "RigSpec"
+            else:
+                build_mjcf = build_mjcf_or_none()
+                if build_mjcf is None:
+                    raise RigError("this version has no MJCF builder (sim.mjcf); export a .json RigSpec instead")
+                atomic_write_text(path, build_mjcf(spec))
+                what = "MJCF"
+            self.report({"INFO"}, f"wrote {what} {path}: {len(spec.bodies)} bodies, {len(spec.dofs)} DoFs")
+            return {"FINISHED"}
+
+        return _run(self, go)
+
+
+class HIERNEAT_OT_bake(bpy.types.Operator):
+    """Bake a trajectory onto the active armature as an action over the scene's frame range"""
+
+    bl_idname = "hierneat.bake"
+    bl_label = "Bake Trajectory"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filepath: StringProperty(name="Trajectory", subtype="FILE_PATH", default="",
+                             description="Trajectory JSON; empty: the one set in the panel")
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        def go() -> set[str]:
+            name = self.filepath or context.scene.hierneat.playback.trajectory_path
+            if not name:
+                raise TrajectoryError("no trajectory file given")
+            traj = Trajectory.load(bpy.path.abspath(name))
+            arm = find_armature(context)
+            action = bake_mod.bake_trajectory(arm, traj, scene=context.scene)
+            scene = context.scene
+            frames, _ = bake_mod.sample_frames(traj, scene.frame_start, scene.frame_end, bake_mod.scene_fps(scene))
+            if frames[-1] < scene.frame_end:
+                self.report({"WARNING"}, f"the trajectory ends at frame {int(frames[-1])}, before the scene's "
+                                         f"end frame {scene.frame_end}")
+            self.report({"INFO"}, f"baked {len(frames)} frames of {len(traj.bodies)} bones into {action.name!r}")
+            return {"FINISHED"}
+
+        return _run(self, go)
+
+
+class HIERNEAT_OT_export_animation(bpy.types.Operator, ExportHelper):
+    """Export the active armature, its meshes and its action as glTF binary or FBX"""
+
+    bl_idname = "hierneat.export_animation"
+    bl_label = "Export Animation"
+    bl_options = {"REGISTER"}
+
+    filename_ext = ".glb"
+    filter_glob: StringProperty(default="*.glb;*.fbx", options={"HIDDEN"})
+    format: EnumProperty(name="Format", items=(("GLB", "glTF Binary", ""), ("FBX", "FBX", "")), default="GLB")
+
+    def check(self, context: bpy.types.Context) -> bool:
+        self.filename_ext = export_mod.FORMATS[self.format]
+        return super().check(context)
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        def go() -> set[str]:
+            path = self.filepath or context.scene.hierneat.playback.export_path
+            written = export_mod.export_animation(context, find_armature(context), path, self.format)
+            self.report({"INFO"}, f"wrote {written} ({os.path.getsize(written)} bytes)")
+            return {"FINISHED"}
+
+        return _run(self, go)
+
+
+CLASSES = (HIERNEAT_OT_add_humanoid, HIERNEAT_OT_guess_roles, HIERNEAT_OT_export_mjcf, HIERNEAT_OT_bake,
+           HIERNEAT_OT_export_animation)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

@@ -1,0 +1,129 @@
+"""Scene settings: one PropertyGroup per concern under ``scene.hierneat``.
+
+``scene.hierneat.rig``      reading and exporting the rig (roles, options, paths)
+``scene.hierneat.playback`` baking a trajectory and exporting the animation
+
+Add a concern (e.g. training) by defining its PropertyGroup here, adding it to
+CLASSES before ``HIERNEAT_PG_scene`` and a PointerProperty to that class.
+The operators turn these into plain ``sim`` dataclasses (:func:`import_options`).
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, PointerProperty, StringProperty
+
+from ..sim.armature_import import ImportOptions
+from ..sim.rig import ROLE_NAMES
+
+ROLE_LABELS = {
+    "pelvis": "Pelvis (root)",
+    "head": "Head",
+    "left_foot": "Left Foot",
+    "right_foot": "Right Foot",
+    "left_toes": "Left Toes",
+    "right_toes": "Right Toes",
+    "right_hand": "Right Hand",
+    "right_shoulder": "Right Shoulder",
+}
+
+
+def _role_property(role: str) -> StringProperty:
+    return StringProperty(
+        name=ROLE_LABELS[role],
+        description=f"Bone that plays the {ROLE_LABELS[role].lower()} role; empty: guessed from the bone names",
+        default="",
+    )
+
+
+class HIERNEAT_PG_rig(bpy.types.PropertyGroup):
+    """How an armature becomes a RigSpec and where it is written."""
+
+    __annotations__ = {f"role_{r}": _role_property(r) for r in ROLE_NAMES}
+
+    rig_file: StringProperty(
+        name="Rig File",
+        description="RigSpec JSON for Add Humanoid; empty: the default 16-body humanoid",
+        subtype="FILE_PATH",
+        default="",
+    )
+    deform_only: BoolProperty(
+        name="Deform Bones Only",
+        description="Only deform bones become bodies; the others merge into their parent",
+        default=True,
+    )
+    merge_fingers: BoolProperty(
+        name="Merge Fingers",
+        description="Finger bones merge into the hand instead of becoming bodies",
+        default=True,
+    )
+    visual_meshes: BoolProperty(
+        name="Visual Meshes",
+        description="Store each body's piece of mesh in the RigSpec (for MuJoCo visuals)",
+        default=True,
+    )
+    total_mass: FloatProperty(
+        name="Total Mass",
+        description="Mass shared out over the bodies in proportion to collider volume (kg); "
+                    "masses stored by Add Humanoid take precedence",
+        default=70.0, min=1.0, max=10000.0, unit="MASS",
+    )
+    mjcf_path: StringProperty(
+        name="MJCF File",
+        description="Where Export MJCF writes (.xml: MuJoCo model, .json: RigSpec)",
+        subtype="FILE_PATH",
+        default="//character.xml",
+    )
+
+    def roles_dict(self) -> dict[str, str]:
+        return {r: getattr(self, f"role_{r}").strip() for r in ROLE_NAMES if getattr(self, f"role_{r}").strip()}
+
+
+class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
+    """Baking a trajectory onto the armature and exporting the animation."""
+
+    trajectory_path: StringProperty(
+        name="Trajectory",
+        description="Trajectory JSON (hierneat-trajectory/1) to bake",
+        subtype="FILE_PATH",
+        default="",
+    )
+    export_format: EnumProperty(
+        name="Format",
+        items=(("GLB", "glTF Binary (.glb)", "Khronos glTF, one binary file"),
+               ("FBX", "FBX (.fbx)", "Autodesk FBX")),
+        default="GLB",
+    )
+    export_path: StringProperty(
+        name="Export File",
+        description="Where Export Animation writes",
+        subtype="FILE_PATH",
+        default="//character.glb",
+    )
+
+
+class HIERNEAT_PG_scene(bpy.types.PropertyGroup):
+    """Everything HierNEAT keeps on a scene."""
+
+    rig: PointerProperty(type=HIERNEAT_PG_rig)
+    playback: PointerProperty(type=HIERNEAT_PG_playback)
+
+
+def import_options(rig: HIERNEAT_PG_rig) -> ImportOptions:
+    """The rig settings as the plain dataclass ``sim`` reads."""
+    return ImportOptions(deform_only=rig.deform_only, merge_fingers=rig.merge_fingers,
+                         visual_meshes=rig.visual_meshes, total_mass=rig.total_mass, roles=rig.roles_dict())
+
+
+CLASSES = (HIERNEAT_PG_rig, HIERNEAT_PG_playback, HIERNEAT_PG_scene)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
+
+
+def register() -> None:
+    _register_classes()
+    bpy.types.Scene.hierneat = PointerProperty(type=HIERNEAT_PG_scene)
+
+
+def unregister() -> None:
+    del bpy.types.Scene.hierneat
+    _unregister_classes()

@@ -1,0 +1,187 @@
+"""Blender armature (+ its meshes) -> ArmatureData -> RigSpec.
+
+Reads everything in WORLD space through world matrices, so scaled (Mixamo's
+0.01) and rotated armatures give metres and true world frames. Meshes are read
+from the EVALUATED depsgraph (modifiers applied) with the armature switched to
+its rest position for the duration (restored in ``finally``). Which bones
+become bodies, the roles and the DoFs are decided by
+:func:`blender_hierneat.sim.armature_import.rigspec_from_armature` (see its
+module doc for the rules and fallbacks).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Iterator, Optional
+
+import bpy
+import numpy as np
+
+from ..sim.armature_import import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone, RigMeta,
+                                   orthonormal_bone_frame, rigspec_from_armature)
+from ..sim.rig import RigError, RigSpec
+from .rig_create import BONE_META_KEY, RIG_META_KEY
+
+WEIGHT_EPSILON = 1e-6
+
+
+def find_armature(context: bpy.types.Context) -> bpy.types.Object:
+    """The active armature, or the armature of the active mesh (its parent or Armature modifier).
+
+    Raises RigError with a message for the user when there is none.
+    """
+    obj = context.active_object
+    if obj is not None and obj.type == "ARMATURE":
+        return obj
+    if obj is not None and obj.type == "MESH":
+        if obj.parent is not None and obj.parent.type == "ARMATURE":
+            return obj.parent
+        for mod in obj.modifiers:
+            if mod.type == "ARMATURE" and mod.object is not None:
+                return mod.object
+    what = f"the active object {obj.name!r} is a {obj.type.lower()}" if obj else "no object is active"
+    raise RigError(f"no armature: {what}; select the character's armature (or one of its meshes)")
+
+
+@contextlib.contextmanager
+def rest_position(context: bpy.types.Context, arm_obj: bpy.types.Object) -> Iterator[None]:
+    """Show the armature in its rest position while reading meshes; restore afterwards."""
+    arm = arm_obj.data
+    old = arm.pose_position
+    arm.pose_position = "REST"
+    context.view_layer.update()
+    try:
+        yield
+    finally:
+        arm.pose_position = old
+        context.view_layer.update()
+
+
+def _parent_first(arm: bpy.types.Armature) -> list[bpy.types.Bone]:
+    out: list[bpy.types.Bone] = []
+    stack = [b for b in arm.bones if b.parent is None][::-1]
+    while stack:
+        b = stack.pop()
+        out.append(b)
+        stack.extend(list(b.children)[::-1])
+    return out
+
+
+def _skins(obj: bpy.types.Object, arm_obj: bpy.types.Object) -> bool:
+    if obj.parent is arm_obj and obj.parent_type == "ARMATURE":
+        return True
+    return any(m.type == "ARMATURE" and m.object is arm_obj and m.show_viewport and m.use_vertex_groups
+               for m in obj.modifiers)
+
+
+def _evaluated_mesh(obj: bpy.types.Object, depsgraph) -> tuple[np.ndarray, np.ndarray, list, object]:
+    """World vertices (N, 3), triangles (M, 3), per-vertex groups [(index, weight)...] of the evaluated mesh."""
+    ob_eval = obj.evaluated_get(depsgraph)
+    me = ob_eval.to_mesh(preserve_all_data_layers=True, depsgraph=depsgraph)
+    try:
+        n = len(me.vertices)
+        co = np.empty(n * 3, dtype=np.float64)
+        me.vertices.foreach_get("co", co)
+        mw = np.array(ob_eval.matrix_world, dtype=np.float64)
+        world = co.reshape(n, 3) @ mw[:3, :3].T + mw[:3, 3]
+        me.calc_loop_triangles()
+        tris = np.empty(len(me.loop_triangles) * 3, dtype=np.int64)
+        me.loop_triangles.foreach_get("vertices", tris)
+        groups = [[(g.group, g.weight) for g in v.groups] for v in me.vertices]
+        group_names = [g.name for g in ob_eval.vertex_groups]
+    finally:
+        ob_eval.to_mesh_clear()
+    return world, tris.reshape(-1, 3), groups, group_names
+
+
+def armature_data(context: bpy.types.Context, arm_obj: bpy.types.Object,
+                  options: ImportOptions) -> tuple[ArmatureData, list[str]]:
+    """Read ``arm_obj`` and the meshes bound to it into plain world-space data."""
+    warnings: list[str] = []
+    arm = arm_obj.data
+    if len(arm.bones) == 0:
+        raise RigError(f"armature {arm_obj.name!r} has no bones")
+    with rest_position(context, arm_obj):
+        depsgraph = context.evaluated_depsgraph_get()
+        mw = np.array(arm_obj.evaluated_get(depsgraph).matrix_world, dtype=np.float64)
+        bones_in_order = _parent_first(arm)
+        index = {b.name: i for i, b in enumerate(bones_in_order)}
+        raw: list[RawBone] = []
+        nonuniform = False
+        for b in bones_in_order:
+            ml = np.array(b.matrix_local, dtype=np.float64)
+            m = mw @ ml
+            try:
+                rot, uniform = orthonormal_bone_frame(m[:3, :3])
+            except RigError as exc:
+                raise RigError(f"armature {arm_obj.name!r}, bone {b.name!r}: {exc}") from None
+            nonuniform |= not uniform
+            head = mw[:3, :3] @ np.array(b.head_local) + mw[:3, 3]
+            tail = mw[:3, :3] @ np.array(b.tail_local) + mw[:3, 3]
+            pb = arm_obj.pose.bones[b.name]
+            limits = {a: (float(getattr(pb, f"ik_min_{a}")), float(getattr(pb, f"ik_max_{a}")))
+                      for a in "xyz" if getattr(pb, f"use_ik_limit_{a}")}
+            locked = tuple(a for a in "xyz" if getattr(pb, f"lock_ik_{a}"))
+            meta = None
+            if BONE_META_KEY in pb.keys():
+                try:
+                    meta = BoneMeta.from_json(str(pb[BONE_META_KEY]))
+                except RigError as exc:
+                    warnings.append(f"bone {b.name!r}: {exc}; ignored")
+            raw.append(RawBone(name=b.name, parent=b.parent.name if b.parent else None, head=head, rot=rot,
+                               length=float(np.linalg.norm(tail - head)), deform=b.use_deform,
+                               ik_limits=limits, ik_locked=locked, meta=meta))
+        if nonuniform:
+            warnings.append(f"armature {arm_obj.name!r} is scaled non-uniformly (or its bones are sheared); "
+                            f"bone frames were made orthonormal, keeping each bone's direction and roll")
+
+        eligible = {b.name for b in bones_in_order if b.use_deform or not options.deform_only}
+        meshes: list[MeshPart] = []
+        for obj in context.view_layer.objects:
+            if obj.type != "MESH":
+                continue
+            skinned = _skins(obj, arm_obj)
+            bone_parented = obj.parent is arm_obj and obj.parent_type == "BONE" and obj.parent_bone in index
+            if not (skinned or bone_parented):
+                if obj.parent is arm_obj:
+                    warnings.append(f"mesh {obj.name!r} is a child of the armature but neither parented to "
+                                    f"a bone nor skinned (Armature modifier); ignored")
+                continue
+            world, tris, vgroups, group_names = _evaluated_mesh(obj, depsgraph)
+            owner = np.full(len(world), -1, dtype=np.int64)
+            if skinned:
+                bone_of_group = [index[g] if g in index and g in eligible else -1 for g in group_names]
+                for i, gs in enumerate(vgroups):
+                    best, best_w = -1, WEIGHT_EPSILON
+                    for gi, w in gs:
+                        if 0 <= gi < len(bone_of_group) and bone_of_group[gi] >= 0 and w > best_w:
+                            best, best_w = bone_of_group[gi], w
+                    owner[i] = best
+                declared = tuple(g for g in group_names if g in index)
+                if bone_parented:
+                    owner[owner < 0] = index[obj.parent_bone]
+                    declared += (obj.parent_bone,)
+            else:
+                owner[:] = index[obj.parent_bone]
+                declared = (obj.parent_bone,)
+            meshes.append(MeshPart(name=obj.name, vertices=world, triangles=tris, owner=owner, groups=declared))
+
+    meta = None
+    if RIG_META_KEY in arm_obj.keys():
+        try:
+            meta = RigMeta.from_json(str(arm_obj[RIG_META_KEY]))
+        except RigError as exc:
+            warnings.append(f"armature {arm_obj.name!r}: {exc}; ignored")
+    return ArmatureData(name=arm_obj.name, bones=raw, meshes=meshes, meta=meta), warnings
+
+
+def extract_rigspec(context: bpy.types.Context, arm_obj: Optional[bpy.types.Object] = None,
+                    options: Optional[ImportOptions] = None) -> tuple[RigSpec, list[str]]:
+    """The RigSpec of an armature (default: the active one) and the warnings to show the user."""
+    arm_obj = arm_obj or find_armature(context)
+    if arm_obj.type != "ARMATURE":
+        raise RigError(f"{arm_obj.name!r} is not an armature")
+    options = options or ImportOptions()
+    data, warnings = armature_data(context, arm_obj, options)
+    spec, more = rigspec_from_armature(data, options)
+    return spec, warnings + more

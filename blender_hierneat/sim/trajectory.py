@@ -1,0 +1,346 @@
+"""Trajectory: a played-back motion as plain data (``"format": "hierneat-trajectory/1"``).
+
+What the simulation hands to Blender's bake (and to plots): per frame, the
+root body's world displacement and every body's pose-bone rotation.
+
+Conventions (those of :mod:`.rig`): metres, Z up, quaternions ``(w, x, y, z)``.
+
+- ``root_translation`` ``(F, 3)``: world-space displacement of the root body's
+  origin (the root bone's head) from its rest position, in metres.
+- ``rotations[bone]`` ``(F, 4)``: the pose-bone rotation of that bone: the
+  body's rotation relative to its rest orientation in its parent's (moving)
+  frame, expressed in the bone frame. For the root it is relative to the root's
+  world rest orientation. It can be written directly to
+  ``pose_bone.rotation_quaternion``; consecutive frames are on the same
+  hemisphere (``q`` and ``-q`` are the same rotation; we pick the one closest
+  to the previous frame so interpolation never spins the long way round).
+- ``events``: what happened, for display: ``{"frame": int, "type": "push" |
+  "fsm", ...}`` with any further JSON fields (force, body, state...).
+
+The JSON form is validated on load (no NaN/Infinity, shapes, unit quaternions,
+known bodies); every error names the field and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from .rig import RigError, RigSpec, atomic_write_text, strict_json_loads
+from .rig_build import quat_mul, quat_to_mat
+
+TRAJECTORY_FORMAT = "hierneat-trajectory/1"
+MAX_TRAJECTORY_BYTES = 512 * 1024 * 1024
+EVENT_TYPES = ("push", "fsm")
+QUAT_NORM_TOLERANCE = 1e-3
+
+
+class TrajectoryError(ValueError):
+    """A trajectory that cannot be used; the message names the field and the problem."""
+
+
+@dataclass
+class TrajectoryBody:
+    """One simulated body and the Blender bone it drives."""
+
+    name: str
+    bone: str
+
+
+@dataclass
+class Trajectory:
+    """A motion: ``frame_count`` frames at ``fps``; arrays float64.
+
+    ``root_translation`` has shape ``(frame_count, 3)``; each
+    ``rotations[bone]`` has shape ``(frame_count, 4)`` and there is one entry
+    per body (keyed by its bone).
+    """
+
+    fps: float
+    bodies: list[TrajectoryBody]
+    root: str
+    root_translation: np.ndarray
+    rotations: dict[str, np.ndarray]
+    events: list[dict] = field(default_factory=list)
+
+    @property
+    def frame_count(self) -> int:
+        return int(self.root_translation.shape[0])
+
+    @property
+    def root_bone(self) -> str:
+        for b in self.bodies:
+            if b.name == self.root:
+                return b.bone
+        raise KeyError(self.root)
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        return {
+            "format": TRAJECTORY_FORMAT,
+            "fps": float(self.fps),
+            "frame_count": self.frame_count,
+            "bodies": [{"name": b.name, "bone": b.bone} for b in self.bodies],
+            "root": self.root,
+            "root_translation": np.asarray(self.root_translation, float).tolist(),
+            "rotations": {k: np.asarray(v, float).tolist() for k, v in self.rotations.items()},
+            "events": [dict(e) for e in self.events],
+        }
+
+    def to_json(self, indent: Optional[int] = None) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def save(self, path: str) -> None:
+        """Write atomically (temp file + rename)."""
+        atomic_write_text(path, self.to_json() + "\n")
+
+    @classmethod
+    def from_dict(cls, data: Any) -> "Trajectory":
+        return _parse(data)
+
+    @classmethod
+    def from_json(cls, text: str) -> "Trajectory":
+        if len(text) > MAX_TRAJECTORY_BYTES:
+            raise TrajectoryError(f"trajectory is larger than {MAX_TRAJECTORY_BYTES} bytes")
+        try:
+            data = strict_json_loads(text, what="trajectory")
+        except RigError as exc:
+            raise TrajectoryError(str(exc)) from None
+        return _parse(data)
+
+    @classmethod
+    def load(cls, path: str) -> "Trajectory":
+        try:
+            size = os.path.getsize(path)
+        except OSError as exc:
+            raise TrajectoryError(f"cannot read trajectory file {path!r}: {exc.strerror}") from None
+        if size > MAX_TRAJECTORY_BYTES:
+            raise TrajectoryError(f"trajectory file {path!r} is larger than {MAX_TRAJECTORY_BYTES} bytes")
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+        try:
+            return cls.from_json(text)
+        except TrajectoryError as exc:
+            raise TrajectoryError(f"{path}: {exc}") from None
+
+    def validate(self) -> "Trajectory":
+        """Re-check a trajectory built in code; returns self."""
+        _parse(self.to_dict())
+        return self
+
+
+# ------------------------------------------------------------------ parsing
+def _array(value: Any, cols: int, frames: int, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise TrajectoryError(f"{what} must be a list of [{cols} numbers] per frame") from None
+    if frames == 0 and arr.size == 0:
+        return np.zeros((0, cols))
+    if arr.ndim != 2 or arr.shape[1] != cols:
+        raise TrajectoryError(f"{what} must have shape (frames, {cols}), got {arr.shape}")
+    if arr.shape[0] != frames:
+        raise TrajectoryError(f"{what} has {arr.shape[0]} frames, frame_count says {frames}")
+    if not np.all(np.isfinite(arr)):
+        raise TrajectoryError(f"{what} must be finite")
+    return arr
+
+
+def _json_value_ok(v: Any) -> bool:
+    if v is None or isinstance(v, (str, bool, int)):
+        return True
+    if isinstance(v, float):
+        return math.isfinite(v)
+    if isinstance(v, list):
+        return all(_json_value_ok(x) for x in v)
+    if isinstance(v, dict):
+        return all(isinstance(k, str) and _json_value_ok(x) for k, x in v.items())
+    return False
+
+
+def _parse_event(e: Any, index: int, frames: int) -> dict:
+    if not isinstance(e, dict):
+        raise TrajectoryError(f"events[{index}] must be an object")
+    frame = e.get("frame")
+    if isinstance(frame, bool) or not isinstance(frame, int):
+        raise TrajectoryError(f"events[{index}] frame must be an integer, got {frame!r}")
+    if not 0 <= frame < max(frames, 1):
+        raise TrajectoryError(f"events[{index}] frame {frame} is outside 0..{frames - 1}")
+    etype = e.get("type")
+    if etype not in EVENT_TYPES:
+        raise TrajectoryError(f"events[{index}] type must be one of {EVENT_TYPES}, got {etype!r}")
+    if not _json_value_ok(e):
+        raise TrajectoryError(f"events[{index}] holds a value that is not plain finite JSON")
+    return dict(e)
+
+
+def _parse(data: Any) -> Trajectory:
+    if not isinstance(data, dict):
+        raise TrajectoryError("trajectory must be a JSON object")
+    fmt = data.get("format")
+    if fmt != TRAJECTORY_FORMAT:
+        raise TrajectoryError(f"unsupported trajectory format {fmt!r}; this version reads {TRAJECTORY_FORMAT!r}")
+    allowed = {"format", "fps", "frame_count", "bodies", "root", "root_translation", "rotations", "events"}
+    extra = sorted(set(data) - allowed)
+    if extra:
+        raise TrajectoryError(f"unknown field(s) in trajectory: {', '.join(extra)}")
+    for key in ("fps", "frame_count", "bodies", "root", "root_translation", "rotations"):
+        if key not in data:
+            raise TrajectoryError(f"trajectory is missing {key!r}")
+    fps = data["fps"]
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+        raise TrajectoryError(f"fps must be a positive number, got {fps!r}")
+    frames = data["frame_count"]
+    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+        raise TrajectoryError(f"frame_count must be a non-negative integer, got {frames!r}")
+
+    bodies_raw = data["bodies"]
+    if not isinstance(bodies_raw, list) or not bodies_raw:
+        raise TrajectoryError("bodies must be a non-empty list of {name, bone}")
+    bodies: list[TrajectoryBody] = []
+    names, bones = set(), set()
+    for i, b in enumerate(bodies_raw):
+        if not isinstance(b, dict) or set(b) != {"name", "bone"}:
+            raise TrajectoryError(f"bodies[{i}] must be an object with exactly 'name' and 'bone'")
+        name, bone = b["name"], b["bone"]
+        if not isinstance(name, str) or not name or not isinstance(bone, str) or not bone:
+            raise TrajectoryError(f"bodies[{i}] name and bone must be non-empty strings")
+        if name in names:
+            raise TrajectoryError(f"bodies[{i}]: duplicate body name {name!r}")
+        if bone in bones:
+            raise TrajectoryError(f"bodies[{i}]: bone {bone!r} is driven by two bodies")
+        names.add(name)
+        bones.add(bone)
+        bodies.append(TrajectoryBody(name, bone))
+    root = data["root"]
+    if root not in names:
+        raise TrajectoryError(f"root {root!r} is not one of the bodies")
+
+    root_translation = _array(data["root_translation"], 3, frames, "root_translation")
+    rot_raw = data["rotations"]
+    if not isinstance(rot_raw, dict):
+        raise TrajectoryError("rotations must be an object {bone: [[w, x, y, z], ...]}")
+    missing = sorted(bones - set(rot_raw))
+    unknown = sorted(set(rot_raw) - bones)
+    if missing:
+        raise TrajectoryError(f"rotations missing for bone(s): {', '.join(missing)}")
+    if unknown:
+        raise TrajectoryError(f"rotations for unknown bone(s): {', '.join(unknown)}")
+    rotations = {}
+    for bone in (b.bone for b in bodies):
+        q = _array(rot_raw[bone], 4, frames, f"rotations[{bone!r}]")
+        if len(q):
+            norms = np.linalg.norm(q, axis=1)
+            bad = np.flatnonzero(np.abs(norms - 1.0) > QUAT_NORM_TOLERANCE)
+            if len(bad):
+                raise TrajectoryError(f"rotations[{bone!r}] frame {int(bad[0])} is not a unit quaternion "
+                                      f"(norm {norms[bad[0]]:.6g})")
+            q = q / norms[:, None]
+        rotations[bone] = q
+
+    events_raw = data.get("events", [])
+    if not isinstance(events_raw, list):
+        raise TrajectoryError("events must be a list")
+    events = [_parse_event(e, i, frames) for i, e in enumerate(events_raw)]
+    return Trajectory(fps=float(fps), bodies=bodies, root=root, root_translation=root_translation,
+                      rotations=rotations, events=events)
+
+
+# ------------------------------------------------------------------ from MuJoCo
+def make_continuous(q: np.ndarray) -> np.ndarray:
+    """Flip quaternions (F, 4) so each is on the hemisphere of the previous frame."""
+    q = np.array(q, dtype=float)
+    for i in range(1, len(q)):
+        if float(np.dot(q[i], q[i - 1])) < 0.0:
+            q[i] = -q[i]
+    return q
+
+
+def _quat_mul_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise Hamilton product of (N, 4) arrays (same formula as rig_build.quat_mul)."""
+    w1, x1, y1, z1 = a[:, 0], a[:, 1], a[:, 2], a[:, 3]
+    w2, x2, y2, z2 = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
+    return np.stack([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ], axis=1)
+
+
+def trajectory_from_states(spec: RigSpec, xpos: np.ndarray, xquat: np.ndarray, fps: float,
+                           events: Sequence[dict] = ()) -> Trajectory:
+    """A Trajectory from simulated body world poses.
+
+    ``xpos`` ``(F, nbody, 3)`` world positions of the body origins (metres) and
+    ``xquat`` ``(F, nbody, 4)`` world orientations (w, x, y, z), as MuJoCo's
+    ``data.xpos``/``data.xquat`` per frame, with body ``i`` = ``spec.bodies[i]``
+    (drop MuJoCo's world body 0 first). ``fps`` frames per second.
+
+    For each body: ``q_pose = (q_parent_world * q_rest_rel)^-1 * q_world``;
+    for the root ``q_rest_rel`` is its world rest orientation and
+    ``q_parent_world`` the identity. Returns a validated Trajectory.
+    """
+    xpos = np.asarray(xpos, dtype=float)
+    xquat = np.asarray(xquat, dtype=float)
+    n = len(spec.bodies)
+    if xpos.ndim != 3 or xpos.shape[1:] != (n, 3):
+        raise TrajectoryError(f"xpos must have shape (frames, {n}, 3) for this rig, got {xpos.shape}")
+    if xquat.ndim != 3 or xquat.shape[1:] != (n, 4) or xquat.shape[0] != xpos.shape[0]:
+        raise TrajectoryError(f"xquat must have shape ({xpos.shape[0]}, {n}, 4), got {xquat.shape}")
+    if not (np.all(np.isfinite(xpos)) and np.all(np.isfinite(xquat))):
+        raise TrajectoryError("simulated states contain NaN or Infinity")
+    norms = np.linalg.norm(xquat, axis=2, keepdims=True)
+    if np.any(norms < 1e-9):
+        raise TrajectoryError("simulated states contain a zero quaternion")
+    xquat = xquat / norms
+    index = {b.name: i for i, b in enumerate(spec.bodies)}
+    root = spec.bodies[0]
+    rotations: dict[str, np.ndarray] = {}
+    frames = xpos.shape[0]
+    for i, body in enumerate(spec.bodies):
+        rest_rel = np.asarray(body.quat, float)
+        if body.parent is None:
+            rest_world = np.broadcast_to(rest_rel, (frames, 4))
+        else:
+            parent_world = xquat[:, index[body.parent]]
+            rest_world = _quat_mul_batch(parent_world, np.broadcast_to(rest_rel, (frames, 4)))
+        conj = rest_world * np.array([1.0, -1.0, -1.0, -1.0])  # quat_conj, row-wise
+        q_pose = _quat_mul_batch(conj, xquat[:, i])
+        q_pose /= np.linalg.norm(q_pose, axis=1, keepdims=True)
+        if len(q_pose) and q_pose[0, 0] < 0:
+            q_pose = -q_pose
+        rotations[body.bone] = make_continuous(q_pose)
+    root_translation = xpos[:, 0] - np.asarray(root.pos, float)
+    traj = Trajectory(fps=float(fps), bodies=[TrajectoryBody(b.name, b.bone) for b in spec.bodies],
+                      root=root.name, root_translation=root_translation, rotations=rotations,
+                      events=[dict(e) for e in events])
+    return traj.validate()
+
+
+def states_from_trajectory(spec: RigSpec, traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`trajectory_from_states`: body world ``(xpos, xquat)``, shapes ``(F, nbody, 3|4)``.
+
+    Forward kinematics through the rest frames; used by tests and plots.
+    """
+    frames = traj.frame_count
+    n = len(spec.bodies)
+    xpos = np.zeros((frames, n, 3))
+    xquat = np.zeros((frames, n, 4))
+    index = {b.name: i for i, b in enumerate(spec.bodies)}
+    for f in range(frames):
+        for i, body in enumerate(spec.bodies):
+            q_pose = traj.rotations[body.bone][f]
+            if body.parent is None:
+                xquat[f, i] = quat_mul(body.quat, q_pose)
+                xpos[f, i] = np.asarray(body.pos) + traj.root_translation[f]
+            else:
+                p = index[body.parent]
+                xquat[f, i] = quat_mul(quat_mul(xquat[f, p], body.quat), q_pose)
+                xpos[f, i] = xpos[f, p] + quat_to_mat(xquat[f, p]) @ np.asarray(body.pos)
+    return xpos, xquat

@@ -7,3 +7,212 @@ import os
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEFAULT_RIG = os.path.join(ROOT, "rigs", "humanoid16.json")
 BPY_REASON = "bpy is not importable here (install it: pip install bpy==5.0.1)"
+
+
+# ---------------------------------------------------------------- a small rig
+# A small biped, facing -Y, Z up: name -> (parent, head, tail)
+BIPED = {
+    "hips": (None, (0, 0, 1.0), (0, 0, 1.1)),
+    "spine": ("hips", (0, 0, 1.1), (0, 0, 1.4)),
+    "head": ("spine", (0, 0, 1.4), (0, 0, 1.7)),
+    "upper_arm.R": ("spine", (-0.2, 0, 1.4), (-0.45, 0, 1.2)),
+    "forearm.R": ("upper_arm.R", (-0.45, 0, 1.2), (-0.65, 0, 1.0)),
+    "hand.R": ("forearm.R", (-0.65, 0, 1.0), (-0.72, 0, 0.92)),
+    "thigh.L": ("hips", (0.1, 0, 1.0), (0.1, 0, 0.55)),
+    "shin.L": ("thigh.L", (0.1, 0, 0.55), (0.1, 0, 0.1)),
+    "foot.L": ("shin.L", (0.1, 0, 0.1), (0.1, -0.12, 0.03)),
+    "toe.L": ("foot.L", (0.1, -0.12, 0.03), (0.1, -0.2, 0.03)),
+    "thigh.R": ("hips", (-0.1, 0, 1.0), (-0.1, 0, 0.55)),
+    "shin.R": ("thigh.R", (-0.1, 0, 0.55), (-0.1, 0, 0.1)),
+    "foot.R": ("shin.R", (-0.1, 0, 0.1), (-0.1, -0.12, 0.03)),
+    "toe.R": ("foot.R", (-0.1, -0.12, 0.03), (-0.1, -0.2, 0.03)),
+}
+
+
+def bone_rot(head, tail):
+    """The bone frame used for BIPED bones (roll: Z forward for vertical bones, up otherwise)."""
+    import numpy as np
+
+    from blender_hierneat.sim.rig_build import bone_frame
+
+    d = np.subtract(tail, head)
+    up = (0, -1, 0) if abs(d[2]) > 0.5 * np.linalg.norm(d) else (0, 0, 1)
+    return bone_frame(head, tail, up)
+
+
+def box_around(head, tail, rot, r=0.04):
+    """8 corners of a box around a bone, world space, and its 12 triangles."""
+    import numpy as np
+
+    length = float(np.linalg.norm(np.subtract(tail, head)))
+    local = np.array([(x, y, z) for x in (-r, r) for y in (0.0, length) for z in (-r, r)])
+    faces = np.array([(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+                      (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)])
+    return np.asarray(head, float) + local @ rot.T, faces
+
+
+def small_spec(meshless=("head",)):
+    """A RigSpec of BIPED through rig_build (the one path every rig takes); ``meshless`` bodies
+    have no mesh and get rig_build's fallback capsule."""
+    import numpy as np
+
+    from blender_hierneat.sim.rig import Roles
+    from blender_hierneat.sim.rig_build import BoneInput, DofInput, build_rigspec
+
+    bones = []
+    for name, (parent, head, tail) in BIPED.items():
+        rot = bone_rot(head, tail)
+        verts, faces = box_around(head, tail, rot)
+        if name in meshless:
+            verts, faces = np.zeros((0, 3)), None
+        one = name.startswith(("shin", "forearm", "toe"))
+        dofs = [] if parent is None else (
+            [DofInput(f"{name}_x", (1, 0, 0), (-1.0, 0.5))] if one else
+            [DofInput(f"{name}_{a}", ax, (-0.5, 0.5)) for a, ax in (("x", (1, 0, 0)), ("y", (0, 1, 0)),
+                                                                   ("z", (0, 0, 1)))])
+        bones.append(BoneInput(name=name, parent=parent, pos=tuple(head), rot=rot,
+                               length=float(np.linalg.norm(np.subtract(tail, head))), vertices=verts,
+                               faces=faces, dofs=dofs, kind="generic"))
+    roles = Roles(pelvis="hips", head="head", left_foot="foot.L", right_foot="foot.R", left_toes="toe.L",
+                  right_toes="toe.R", right_hand="hand.R", right_shoulder="upper_arm.R")
+    return build_rigspec(bones, roles, name="small", total_mass=60.0, hand_site=(0, 0.05, 0))
+
+
+def assert_same_spec(a, b, tol=1e-5):
+    """Two RigSpecs describe the same character (frames, DoFs, colliders, masses, meshes) to ``tol``."""
+    import numpy as np
+
+    def same_quat(p, q):
+        return min(np.abs(np.subtract(p, q)).max(), np.abs(np.add(p, q)).max()) < tol
+
+    assert a.name == b.name and a.roles == b.roles
+    assert np.allclose(a.hand_site, b.hand_site, atol=tol)
+    assert [x.name for x in a.bodies] == [x.name for x in b.bodies]
+    for x, y in zip(a.bodies, b.bodies):
+        assert (x.parent, x.bone) == (y.parent, y.bone), x.name
+        assert np.allclose(x.pos, y.pos, atol=tol), (x.name, x.pos, y.pos)
+        assert same_quat(x.quat, y.quat), (x.name, x.quat, y.quat)
+        assert abs(x.length - y.length) < tol and abs(x.mass - y.mass) < tol * max(1.0, x.mass), x.name
+        assert [(d.name, d.kp, d.stiffness, d.damping, d.armature, d.torque_limit) for d in x.dofs] == \
+            [(d.name, d.kp, d.stiffness, d.damping, d.armature, d.torque_limit) for d in y.dofs], x.name
+        for d, e in zip(x.dofs, y.dofs):
+            assert np.allclose(d.axis, e.axis, atol=tol) and np.allclose(d.range, e.range, atol=tol), d.name
+        assert len(x.colliders) == len(y.colliders)
+        for c, e in zip(x.colliders, y.colliders):
+            assert c.type == e.type, x.name
+            assert np.allclose(c.size, e.size, atol=tol), (x.name, c.size, e.size)
+            assert np.allclose(c.pos, e.pos, atol=tol), (x.name, c.pos, e.pos)
+            assert same_quat(c.quat, e.quat), (x.name, c.quat, e.quat)
+        assert (x.mesh is None) == (y.mesh is None), x.name
+        if x.mesh is not None:
+            assert np.allclose(x.mesh.vertices, y.mesh.vertices, atol=tol), x.name
+            assert [tuple(f) for f in x.mesh.faces] == [tuple(f) for f in y.mesh.faces], x.name
+
+
+def make_armature(bones=None, *, name="Armature", scale=1.0, rot_z=0.0, location=(0.0, 0.0, 0.0)):
+    """An armature object with BIPED-style bones given in WORLD metres; the object gets
+    ``scale``/``rot_z``/``location`` and the bones are placed so their world frames are as given."""
+    import bpy
+    import numpy as np
+    from mathutils import Matrix
+
+    bones = bones or BIPED
+    arm = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, arm)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.scale = (scale, scale, scale)
+    obj.rotation_euler = (0.0, 0.0, rot_z)
+    obj.location = location
+    bpy.context.view_layer.update()
+    inv = np.linalg.inv(np.array(obj.matrix_world))
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    for bname, (parent, head, tail) in bones.items():
+        rot = bone_rot(head, tail)
+        world = np.eye(4)
+        world[:3, :3], world[:3, 3] = rot, head
+        local = inv @ world                      # armature space (scaled by 1/scale)
+        eb = arm.edit_bones.new(bname)
+        length = float(np.linalg.norm(np.subtract(tail, head))) / scale
+        eb.head, eb.tail = (0, 0, 0), (0, length, 0)
+        m = local.copy()
+        m[:3, :3] /= np.linalg.norm(m[:3, :3], axis=0)
+        eb.matrix = Matrix(m.tolist())
+        if parent:
+            eb.parent = arm.edit_bones[parent]
+    bpy.ops.object.mode_set(mode="OBJECT")
+    return obj
+
+
+def skin_mesh(arm_obj, bones=None, *, skip=(), empty_groups=(), zero_weight=()):
+    """One mesh skinned to ``arm_obj``: a box per bone (world space), vertex group per bone, weight 1.
+    ``skip``: no box, no group; ``empty_groups``: a group but no box; ``zero_weight``: box with weight 0."""
+    import bpy
+    import numpy as np
+
+    bones = bones or BIPED
+    verts, faces, owner = [], [], []
+    for bname, (parent, head, tail) in bones.items():
+        if bname in skip or bname in empty_groups:
+            continue
+        v, f = box_around(head, tail, bone_rot(head, tail))
+        faces += (f + len(verts)).tolist()
+        verts += v.tolist()
+        owner += [bname] * len(v)
+    me = bpy.data.meshes.new("Body")
+    me.from_pydata(verts, [], faces)
+    me.update()
+    obj = bpy.data.objects.new("Body", me)
+    bpy.context.scene.collection.objects.link(obj)
+    for bname in bones:
+        if bname in skip:
+            continue
+        g = obj.vertex_groups.new(name=bname)
+        idx = [i for i, o in enumerate(owner) if o == bname]
+        if idx:
+            g.add(idx, 0.0 if bname in zero_weight else 1.0, "REPLACE")
+    obj.parent = arm_obj
+    obj.matrix_parent_inverse = arm_obj.matrix_world.inverted()
+    mod = obj.modifiers.new("Armature", "ARMATURE")
+    mod.object = arm_obj
+    bpy.context.view_layer.update()
+    return obj
+
+
+def parent_meshes_to_bones(arm_obj, bones=None, *, skip=()):
+    """One box mesh object per bone, parented to the bone (parent type BONE), in world space."""
+    import bpy
+    import numpy as np
+    from mathutils import Matrix
+
+    bones = bones or BIPED
+    out = []
+    for bname, (parent, head, tail) in bones.items():
+        if bname in skip:
+            continue
+        v, f = box_around(head, tail, bone_rot(head, tail))
+        me = bpy.data.meshes.new(bname)
+        me.from_pydata(v.tolist(), [], f.tolist())
+        me.update()
+        obj = bpy.data.objects.new(f"{bname}_box", me)
+        bpy.context.scene.collection.objects.link(obj)
+        bpy.context.view_layer.update()
+        world = obj.matrix_world.copy()
+        obj.parent = arm_obj
+        obj.parent_type = "BONE"
+        obj.parent_bone = bname
+        bpy.context.view_layer.update()
+        obj.matrix_world = world                 # keep the vertices where they were
+        out.append(obj)
+    bpy.context.view_layer.update()
+    return out
+
+
+def activate(obj):
+    import bpy
+
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    if obj is not None:
+        obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj

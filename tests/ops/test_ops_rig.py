@@ -1,0 +1,240 @@
+"""add_humanoid and export_mjcf: round trips, foreign armatures, bad scenes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ops_helpers import (BIPED, BPY_REASON, DEFAULT_RIG, activate, assert_same_spec, make_armature,
+                         parent_meshes_to_bones, skin_mesh, small_spec)
+
+bpy = pytest.importorskip("bpy", reason=BPY_REASON)
+pytestmark = pytest.mark.bpy
+
+from blender_hierneat.ops.rig_extract import extract_rigspec  # noqa: E402
+from blender_hierneat.sim.armature_import import ImportOptions  # noqa: E402
+from blender_hierneat.sim.rig import RigSpec  # noqa: E402
+
+
+def _export_json(tmp_path, name="rig.json"):
+    path = str(tmp_path / name)
+    assert bpy.ops.hierneat.export_mjcf(filepath=path) == {"FINISHED"}
+    return RigSpec.load(path)
+
+
+def test_add_humanoid_then_export_gives_back_the_default_rig(tmp_path):
+    assert bpy.ops.hierneat.add_humanoid() == {"FINISHED"}
+    obj = bpy.context.active_object
+    assert obj.type == "ARMATURE" and len(obj.data.bones) == 16
+    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+    assert len(meshes) == 16 and all(o.parent is obj and o.parent_type == "BONE" for o in meshes)
+    ref = RigSpec.load(DEFAULT_RIG)
+    # bone rest frames are the body world frames
+    from blender_hierneat.ops.rig_create import world_frames
+
+    frames = world_frames(ref)
+    for body in ref.bodies:
+        assert np.allclose(np.array(obj.data.bones[body.bone].matrix_local), frames[body.name], atol=1e-6)
+    assert_same_spec(ref, _export_json(tmp_path))
+    # the panel's role fields were filled
+    assert bpy.context.scene.hierneat.rig.role_right_hand == ref.roles.right_hand
+
+
+def test_round_trip_of_a_rig_with_meshless_bodies(tmp_path):
+    spec = small_spec(meshless=("head", "hand.R"))
+    src = tmp_path / "small.json"
+    spec.save(str(src))
+    assert bpy.ops.hierneat.add_humanoid(filepath=str(src)) == {"FINISHED"}
+    back = _export_json(tmp_path)
+    # meshless bodies get a mesh made from their collider, which exports to the same collider
+    for name in ("head", "hand.R"):
+        assert back.body(name).mesh is not None
+        back.body(name).mesh = None
+    assert_same_spec(spec, back)
+
+
+def test_export_mjcf_equals_the_sim_model(tmp_path):
+    mujoco = pytest.importorskip("mujoco")
+    from blender_hierneat.sim.mjcf import build_mjcf
+
+    assert bpy.ops.hierneat.add_humanoid() == {"FINISHED"}
+    path = tmp_path / "humanoid.xml"
+    assert bpy.ops.hierneat.export_mjcf(filepath=str(path)) == {"FINISHED"}
+    ours = mujoco.MjModel.from_xml_path(str(path))
+    ref = mujoco.MjModel.from_xml_string(build_mjcf(RigSpec.load(DEFAULT_RIG)))
+    for field in ("nbody", "njnt", "ngeom", "nu", "nq", "nmesh"):
+        assert getattr(ours, field) == getattr(ref, field), field
+    for field in ("body_pos", "body_quat", "body_mass", "body_inertia", "geom_size", "geom_pos", "jnt_range",
+                  "jnt_axis", "actuator_gainprm", "dof_armature", "qpos0", "key_qpos"):
+        assert np.allclose(getattr(ours, field), getattr(ref, field), atol=1e-5), field
+    data = mujoco.MjData(ours)
+    mujoco.mj_step(ours, data)
+    assert np.all(np.isfinite(data.qpos))
+
+
+def _biped_frames_equal(spec, tol=1e-5):
+    from ops_helpers import bone_rot
+
+    world = {}
+    for name, (parent, head, tail) in BIPED.items():
+        world[name] = (np.asarray(head, float), bone_rot(head, tail))
+    from blender_hierneat.ops.rig_create import world_frames
+
+    frames = world_frames(spec)
+    for body in spec.bodies:
+        head, rot = world[body.bone]
+        assert np.allclose(frames[body.name][:3, 3], head, atol=tol), body.name
+        assert np.allclose(frames[body.name][:3, :3], rot, atol=tol), body.name
+        assert abs(body.length - np.linalg.norm(np.subtract(BIPED[body.bone][2], head))) < tol
+
+
+@pytest.mark.parametrize("scale, rot_z", [(1.0, 0.0), (0.01, 0.0), (0.01, math.pi / 2), (2.5, -0.7)])
+def test_export_from_a_skinned_mesh(tmp_path, scale, rot_z):
+    arm = make_armature(scale=scale, rot_z=rot_z, location=(0.3, -0.2, 0.0))
+    skin_mesh(arm)
+    activate(arm)
+    spec = _export_json(tmp_path)
+    assert [b.bone for b in spec.bodies] == list(BIPED)
+    _biped_frames_equal(spec)
+    # colliders come from the boxes around the bones (r = 0.04), whatever the object scale
+    shin = spec.body("shin.L")
+    assert shin.colliders[0].type == "capsule" and abs(shin.colliders[0].size[0] - 0.04) < 1e-5
+    assert spec.roles.left_foot == "foot.L" and spec.roles.pelvis == "hips"
+    assert len(spec.body("shin.L").mesh.vertices) == 8 and len(spec.body("shin.L").mesh.faces) == 12
+    # a posed armature exports its rest pose
+    arm.pose.bones["thigh.L"].rotation_quaternion = (0.8, 0.6, 0.0, 0.0)
+    arm.pose.bones["hips"].location = (0.5, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    again = _export_json(tmp_path, "posed.json")
+    assert_same_spec(spec, again, tol=1e-6)
+    assert arm.data.pose_position == "POSE"
+
+
+def test_export_from_bone_parented_meshes(tmp_path):
+    arm = make_armature(scale=0.01)
+    parent_meshes_to_bones(arm, skip=("toe.L", "toe.R"))
+    activate(arm)
+    spec = _export_json(tmp_path)
+    names = [b.name for b in spec.bodies]
+    assert "toe.L" not in names and "toe.R" not in names    # no geometry: merged into the foot
+    assert spec.roles.left_toes == "foot.L"                 # documented fallback role
+    _biped_frames_equal(spec)
+    assert spec.body("thigh.R").colliders[0].type == "capsule"
+    assert abs(spec.body("thigh.R").colliders[0].size[0] - 0.04) < 1e-5
+
+
+def test_an_active_mesh_selects_its_armature(tmp_path):
+    arm = make_armature()
+    body = skin_mesh(arm)
+    activate(body)
+    assert len(_export_json(tmp_path).bodies) == len(BIPED)
+
+
+def test_mixamo_names_and_scale(tmp_path):
+    names = {"hips": "mixamorig:Hips", "spine": "mixamorig:Spine", "head": "mixamorig:Head",
+             "upper_arm.R": "mixamorig:RightArm", "forearm.R": "mixamorig:RightForeArm",
+             "hand.R": "mixamorig:RightHand", "thigh.L": "mixamorig:LeftUpLeg", "shin.L": "mixamorig:LeftLeg",
+             "foot.L": "mixamorig:LeftFoot", "toe.L": "mixamorig:LeftToeBase",
+             "thigh.R": "mixamorig:RightUpLeg", "shin.R": "mixamorig:RightLeg", "foot.R": "mixamorig:RightFoot",
+             "toe.R": "mixamorig:RightToeBase"}
+    bones = {names[k]: (names[p] if p else None, h, t) for k, (p, h, t) in BIPED.items()}
+    bones["mixamorig:HeadTop_End"] = ("mixamorig:Head", (0, 0, 1.7), (0, 0, 1.8))
+    arm = make_armature(bones, scale=0.01)
+    skin_mesh(arm, bones, skip=("mixamorig:HeadTop_End",))   # an end bone without weights, as Mixamo's
+    activate(arm)
+    spec = _export_json(tmp_path)
+    assert "HeadTop_End" not in [b.name for b in spec.bodies]
+    assert spec.roles.right_hand == "RightHand" and spec.body("RightHand").bone == "mixamorig:RightHand"
+    assert spec.roles.left_toes == "LeftToeBase" and spec.roles.head == "Head"
+    assert len(spec.body("LeftLeg").dofs) == 1 and spec.body("LeftLeg").dofs[0].kp == 800.0
+
+
+# ------------------------------------------------------------------ bad scenes
+def test_no_active_armature_is_a_clear_error(tmp_path):
+    with pytest.raises(RuntimeError, match="no armature: no object is active"):
+        bpy.ops.hierneat.export_mjcf(filepath=str(tmp_path / "x.json"))
+    me = bpy.data.meshes.new("Cube")
+    cube = bpy.data.objects.new("Cube", me)
+    bpy.context.scene.collection.objects.link(cube)
+    activate(cube)
+    with pytest.raises(RuntimeError, match="the active object 'Cube' is a mesh"):
+        bpy.ops.hierneat.export_mjcf(filepath=str(tmp_path / "x.json"))
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_armature_without_geometry_is_a_clear_error(tmp_path):
+    activate(make_armature())
+    with pytest.raises(RuntimeError, match="has no geometry"):
+        bpy.ops.hierneat.export_mjcf(filepath=str(tmp_path / "x.json"))
+    assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize("how", ["empty_groups", "zero_weight"])
+def test_empty_or_zero_weight_group_falls_back_to_a_capsule(tmp_path, how):
+    arm = make_armature()
+    skin_mesh(arm, **{how: ("head",)})
+    activate(arm)
+    spec, warnings = extract_rigspec(bpy.context, arm, ImportOptions())
+    head = spec.body("head")
+    assert head.colliders[0].type == "capsule" and abs(head.colliders[0].size[0] - 0.25 * 0.3) < 1e-5
+    assert any("'head'" in w and "capsule along the bone" in w for w in warnings)
+    assert bpy.ops.hierneat.export_mjcf(filepath=str(tmp_path / "fallback.json")) == {"FINISHED"}
+
+
+def test_zero_size_bounding_box_falls_back_to_a_capsule():
+    arm = make_armature()
+    parent_meshes_to_bones(arm, skip=("head",))
+    me = bpy.data.meshes.new("dot")
+    me.from_pydata([(0, 0, 1.5)] * 3, [], [(0, 1, 2)])
+    dot = bpy.data.objects.new("dot", me)
+    bpy.context.scene.collection.objects.link(dot)
+    dot.parent, dot.parent_type, dot.parent_bone = arm, "BONE", "head"
+    bpy.context.view_layer.update()
+    spec, warnings = extract_rigspec(bpy.context, arm, ImportOptions())
+    assert spec.body("head").colliders[0].type == "capsule" and spec.body("head").mesh is None
+    assert any("zero-size bounding box" in w for w in warnings)
+
+
+def test_negative_scale_is_a_clear_error(tmp_path):
+    arm = make_armature()
+    skin_mesh(arm)
+    arm.scale = (-1.0, 1.0, 1.0)
+    activate(arm)
+    with pytest.raises(RuntimeError, match="mirrored \\(negative scale\\); apply the scale"):
+        bpy.ops.hierneat.export_mjcf(filepath=str(tmp_path / "x.json"))
+
+
+def test_colliding_bone_names_are_made_unique(tmp_path):
+    bones = dict(BIPED)
+    bones["ear L"] = ("head", (0.05, 0, 1.6), (0.1, 0, 1.6))
+    bones["ear_L"] = ("head", (-0.05, 0, 1.6), (-0.1, 0, 1.6))
+    arm = make_armature(bones)
+    skin_mesh(arm, bones)
+    activate(arm)
+    spec, warnings = extract_rigspec(bpy.context, arm, ImportOptions())
+    assert {spec.body("ear_L").bone, spec.body("ear_L_2").bone} == {"ear L", "ear_L"}
+    assert any("both sanitise to 'ear_L'" in w for w in warnings)
+
+
+def test_role_fields_override_and_unknown_bone_is_an_error(tmp_path):
+    arm = make_armature()
+    skin_mesh(arm)
+    activate(arm)
+    bpy.context.scene.hierneat.rig.role_head = "spine"
+    assert _export_json(tmp_path).roles.head == "spine"
+    bpy.context.scene.hierneat.rig.role_head = "nope"
+    with pytest.raises(RuntimeError, match="role 'head' names bone 'nope'"):
+        bpy.ops.hierneat.export_mjcf(filepath=str(tmp_path / "y.json"))
+    bpy.context.scene.hierneat.rig.role_head = ""
+    assert bpy.ops.hierneat.guess_roles() == {"FINISHED"}
+    assert bpy.context.scene.hierneat.rig.role_head == "head"
+
+
+def test_add_humanoid_with_a_bad_file_changes_nothing(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "hierneat-rig/1", "bodies": [')
+    with pytest.raises(RuntimeError, match="truncated"):
+        bpy.ops.hierneat.add_humanoid(filepath=str(bad))
+    with pytest.raises(RuntimeError, match="not found"):
+        bpy.ops.hierneat.add_humanoid(filepath=str(tmp_path / "missing.json"))
+    assert len(bpy.data.objects) == 0

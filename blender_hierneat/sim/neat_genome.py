@@ -1,0 +1,601 @@
+"""NEAT settings, config, genome and reproduction classes on top of neat-python 2.0.0.
+
+No bpy. Plain Python + neat. See DESIGN.md section 5.
+
+Key points:
+- `make_neat_config` builds a `neat.Config` from a `NeatSettings` dataclass (no file).
+- `HierGenomeConfig` fixes neat 2.0.0's pickling quirk: its `__getstate__` consumed a
+  node id, so pickling/deepcopying a config (ParallelEvaluator, checkpoints) changed
+  the ids of later nodes.  Ours peeks and restores the counter.
+- `FastGenome` is a drop-in `DefaultGenome` with an exact but fast crossover (stock
+  does a quadratic cycle check per inherited gene).
+- `HierGenome` also pins the output nodes (shared by all modules, immutable by
+  evolution) to bias 0, response 1, identity, sum after every creation, crossover
+  and mutation; random draws are unchanged, only the stored values are reset.
+  The network compiler (neat_net) additionally ignores output-node attributes: a
+  network output is always the raw sum of its incoming weighted values.
+"""
+from __future__ import annotations
+
+import dataclasses
+import gc
+import math
+import warnings
+from dataclasses import dataclass
+from itertools import count
+from random import gauss, random
+
+import neat
+from neat.activations import ActivationFunctionSet
+from neat.genes import DefaultConnectionGene, DefaultNodeGene
+from neat.genome import DefaultGenome, DefaultGenomeConfig
+
+__all__ = [
+    "ControllerError", "NeatSettings", "HierNeatConfig", "make_neat_config",
+    "HierGenomeConfig", "FastConnectionGene", "FastGenome", "HierGenome", "HierReproduction",
+    "OUTPUT_NODE_ATTRIBUTES", "pin_output_nodes", "is_acyclic",
+]
+
+#: Fixed attributes of every output node (shared, immutable by evolution).
+OUTPUT_NODE_ATTRIBUTES = {"bias": 0.0, "response": 1.0,
+                          "activation": "identity", "aggregation": "sum"}
+
+_KNOWN_ACTIVATIONS = frozenset(ActivationFunctionSet().functions)
+
+
+class ControllerError(ValueError):
+    """Invalid genome / controller / evolution-state data (names the offending item)."""
+
+
+# --------------------------------------------------------------------------- settings
+
+@dataclass
+class NeatSettings:
+    """NEAT hyper-parameters for one module's population (all plain JSON types).
+
+    Probabilities are per genome per generation (structural) or per gene
+    (attribute mutate/replace rates); powers are Gaussian standard deviations.
+    Aggregation is always "sum" and networks are always feed-forward.
+    """
+    pop_size: int = 150
+    # speciation
+    compatibility_threshold: float = 3.0
+    compatibility_disjoint_coefficient: float = 1.0
+    compatibility_weight_coefficient: float = 0.5
+    # structure
+    initial_connection: str = "partial_direct 0.05"
+    num_hidden: int = 0
+    conn_add_prob: float = 0.3
+    conn_delete_prob: float = 0.1
+    node_add_prob: float = 0.1
+    node_delete_prob: float = 0.05
+    single_structural_mutation: bool = False
+    structural_mutation_surer: str = "default"
+    # hidden-node activation
+    activations: tuple = ("tanh",)
+    activation_default: str = "tanh"          # one of `activations`, or "random"
+    activation_mutate_rate: float = 0.0
+    # bias
+    bias_init_mean: float = 0.0
+    bias_init_stdev: float = 1.0
+    bias_min_value: float = -30.0
+    bias_max_value: float = 30.0
+    bias_mutate_rate: float = 0.7
+    bias_mutate_power: float = 0.5
+    bias_replace_rate: float = 0.1
+    # response (hidden nodes; fixed at 1 by default)
+    response_init_mean: float = 1.0
+    response_init_stdev: float = 0.0
+    response_min_value: float = -30.0
+    response_max_value: float = 30.0
+    response_mutate_rate: float = 0.0
+    response_mutate_power: float = 0.0
+    response_replace_rate: float = 0.0
+    # connection weight
+    weight_init_mean: float = 0.0
+    weight_init_stdev: float = 1.0
+    weight_min_value: float = -30.0
+    weight_max_value: float = 30.0
+    weight_mutate_rate: float = 0.8
+    weight_mutate_power: float = 0.5
+    weight_replace_rate: float = 0.1
+    # connection enabled flag
+    enabled_default: bool = True
+    enabled_mutate_rate: float = 0.01
+    # reproduction
+    elitism: int = 2
+    survival_threshold: float = 0.2
+    min_species_size: int = 2
+    # stagnation
+    species_fitness_func: str = "max"
+    max_stagnation: int = 20
+    species_elitism: int = 2
+    # fitness used instead of NaN/inf (see Evolution.advance)
+    nonfinite_fitness: float = 0.0
+
+    def __post_init__(self):
+        self.activations = tuple(self.activations)
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field."""
+        def bad(name, why):
+            raise ValueError(f"NeatSettings.{name}: {why} (got {getattr(self, name)!r})")
+
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.type in ("float",) and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                         or not math.isfinite(v)):
+                bad(f.name, "must be a finite number")
+            if f.type in ("int",) and (isinstance(v, bool) or not isinstance(v, int)):
+                bad(f.name, "must be an int")
+            if f.type in ("bool",) and not isinstance(v, bool):
+                bad(f.name, "must be a bool")
+            if f.name.endswith(("_prob", "_rate")) or f.name == "survival_threshold":
+                if not 0.0 <= v <= 1.0:
+                    bad(f.name, "must be in [0, 1]")
+        if self.pop_size < 2:
+            bad("pop_size", "must be >= 2")
+        if self.compatibility_threshold <= 0:
+            bad("compatibility_threshold", "must be > 0")
+        if self.num_hidden < 0:
+            bad("num_hidden", "must be >= 0")
+        if self.elitism < 0:
+            bad("elitism", "must be >= 0")
+        if self.min_species_size < 1:
+            bad("min_species_size", "must be >= 1")
+        if self.species_elitism < 1:
+            bad("species_elitism", "must be >= 1 (otherwise all species can stagnate "
+                                   "away and the population goes extinct)")
+        if self.max_stagnation < 1:
+            bad("max_stagnation", "must be >= 1")
+        if self.species_fitness_func not in ("max", "min", "mean", "median", "median2"):
+            bad("species_fitness_func", "must be max, min, mean, median or median2")
+        if not self.activations or not all(isinstance(a, str) for a in self.activations):
+            bad("activations", "must be a non-empty list of names")
+        unknown = [a for a in self.activations if a not in _KNOWN_ACTIVATIONS]
+        if unknown:
+            bad("activations", f"unknown activation(s) {unknown}; known: {sorted(_KNOWN_ACTIVATIONS)}")
+        if self.activation_default != "random" and self.activation_default not in self.activations:
+            bad("activation_default", "must be one of `activations` or 'random'")
+        for a in ("bias", "response", "weight"):
+            if getattr(self, f"{a}_min_value") > getattr(self, f"{a}_max_value"):
+                bad(f"{a}_min_value", f"must be <= {a}_max_value")
+            if getattr(self, f"{a}_init_stdev") < 0 or getattr(self, f"{a}_mutate_power") < 0:
+                bad(f"{a}_init_stdev", "stdev and mutate_power must be >= 0")
+        conn = self.initial_connection.split()
+        if not conn or conn[0] not in DefaultGenomeConfig.allowed_connectivity:
+            bad("initial_connection", f"must be one of {DefaultGenomeConfig.allowed_connectivity}")
+        if conn[0].startswith("partial"):
+            try:
+                frac = float(conn[1]) if len(conn) == 2 else float("nan")
+            except ValueError:
+                frac = float("nan")
+            if not 0.0 <= frac <= 1.0:
+                bad("initial_connection", "partial_* needs a fraction in [0, 1], e.g. 'partial_direct 0.05'")
+        elif len(conn) != 1:
+            bad("initial_connection", "only partial_* takes a fraction")
+        if self.structural_mutation_surer not in ("default", "true", "false"):
+            bad("structural_mutation_surer", "must be 'default', 'true' or 'false'")
+
+    def to_dict(self) -> dict:
+        """Plain-JSON dict (activations as a list)."""
+        d = dataclasses.asdict(self)
+        d["activations"] = list(self.activations)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "NeatSettings":
+        """Inverse of to_dict; unknown keys raise ValueError."""
+        if not isinstance(d, dict):
+            raise ValueError("NeatSettings: expected a JSON object")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"NeatSettings: unknown field(s) {unknown}")
+        return cls(**d)
+
+
+# --------------------------------------------------------------------------- config
+
+class HierGenomeConfig(DefaultGenomeConfig):
+    """DefaultGenomeConfig whose pickling/copying never consumes a node id."""
+
+    def peek_next_node_key(self):
+        """Next hidden-node id the genomes will get (int), or None if not started yet."""
+        if self.node_indexer is None:
+            return None
+        nxt = next(self.node_indexer)
+        self.node_indexer = count(nxt)
+        return nxt
+
+    def set_next_node_key(self, value) -> None:
+        """Restore the node-id counter (int, or None for neat's lazy start)."""
+        self.node_indexer = None if value is None else count(int(value))
+
+    def __getstate__(self):
+        nxt = self.peek_next_node_key()        # restores the live counter
+        state = self.__dict__.copy()
+        state["node_indexer"] = None
+        state["_node_indexer_next_value"] = nxt
+        return state
+    # __setstate__ of the base class rebuilds count(_node_indexer_next_value).
+
+
+class HierNeatConfig(neat.Config):
+    """neat.Config built from dicts of option strings instead of an INI file."""
+
+    def __init__(self, genome_type, reproduction_type, species_set_type, stagnation_type,
+                 sections: dict, settings: NeatSettings | None = None):
+        # neat.Config.__init__ insists on a file; we set the same attributes directly.
+        self.genome_type = genome_type
+        self.reproduction_type = reproduction_type
+        self.species_set_type = species_set_type
+        self.stagnation_type = stagnation_type
+        self.config_information = None
+        top = sections["NEAT"]
+        self.pop_size = int(top["pop_size"])
+        self.fitness_criterion = top["fitness_criterion"]
+        self.fitness_threshold = float(top["fitness_threshold"])
+        self.reset_on_extinction = top["reset_on_extinction"] == "True"
+        self.no_fitness_termination = top["no_fitness_termination"] == "True"
+        self.seed = None  # seeding is done (and validated) by Evolution.create
+        self.genome_config = genome_type.parse_config(dict(sections["genome"]))
+        self.species_set_config = species_set_type.parse_config(dict(sections["species_set"]))
+        self.stagnation_config = stagnation_type.parse_config(dict(sections["stagnation"]))
+        self.reproduction_config = reproduction_type.parse_config(dict(sections["reproduction"]))
+        self.settings = settings
+
+
+def _neat_sections(n_inputs: int, n_outputs: int, s: NeatSettings) -> dict:
+    g = {
+        "num_inputs": n_inputs, "num_outputs": n_outputs, "num_hidden": s.num_hidden,
+        "feed_forward": True,
+        "compatibility_disjoint_coefficient": s.compatibility_disjoint_coefficient,
+        "compatibility_weight_coefficient": s.compatibility_weight_coefficient,
+        "conn_add_prob": s.conn_add_prob, "conn_delete_prob": s.conn_delete_prob,
+        "node_add_prob": s.node_add_prob, "node_delete_prob": s.node_delete_prob,
+        "single_structural_mutation": s.single_structural_mutation,
+        "structural_mutation_surer": s.structural_mutation_surer,
+        "initial_connection": s.initial_connection,
+        "activation_default": s.activation_default,
+        "activation_options": " ".join(s.activations),
+        "activation_mutate_rate": s.activation_mutate_rate,
+        "aggregation_default": "sum", "aggregation_options": "sum",
+        "aggregation_mutate_rate": 0.0,
+        "enabled_default": s.enabled_default, "enabled_mutate_rate": s.enabled_mutate_rate,
+        "enabled_rate_to_true_add": 0.0, "enabled_rate_to_false_add": 0.0,
+    }
+    for a in ("bias", "response", "weight"):
+        for item in ("init_mean", "init_stdev", "min_value", "max_value",
+                     "mutate_rate", "mutate_power", "replace_rate"):
+            g[f"{a}_{item}"] = getattr(s, f"{a}_{item}")
+        g[f"{a}_init_type"] = "gaussian"
+    as_str = lambda d: {k: (repr(v) if isinstance(v, float) else str(v)) for k, v in d.items()}
+    return {
+        "NEAT": as_str({"pop_size": s.pop_size, "fitness_criterion": "max",
+                        "fitness_threshold": float("inf"), "reset_on_extinction": False,
+                        "no_fitness_termination": True}),
+        "genome": as_str(g),
+        "species_set": as_str({"compatibility_threshold": s.compatibility_threshold}),
+        "stagnation": as_str({"species_fitness_func": s.species_fitness_func,
+                              "max_stagnation": s.max_stagnation,
+                              "species_elitism": s.species_elitism}),
+        "reproduction": as_str({"elitism": s.elitism, "survival_threshold": s.survival_threshold,
+                                "min_species_size": s.min_species_size}),
+    }
+
+
+def make_neat_config(n_inputs: int, n_outputs: int, settings: NeatSettings | None = None, *,
+                     genome_type=None, reproduction_type=None) -> HierNeatConfig:
+    """Build a neat.Config (fitness criterion max, feed-forward, sum aggregation).
+
+    n_inputs / n_outputs: network pins (inputs get keys -1..-n_inputs, outputs 0..n_outputs-1).
+    genome_type defaults to HierGenome, reproduction_type to HierReproduction.
+    Use one config per population: it carries the node-id counter and innovation tracker.
+    """
+    settings = NeatSettings() if settings is None else settings
+    settings.validate()
+    for name, v in (("n_inputs", n_inputs), ("n_outputs", n_outputs)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"make_neat_config: {name} must be an int >= 1 (got {v!r})")
+    return HierNeatConfig(genome_type or HierGenome, reproduction_type or HierReproduction,
+                          neat.DefaultSpeciesSet, neat.DefaultStagnation,
+                          _neat_sections(n_inputs, n_outputs, settings), settings)
+
+
+# --------------------------------------------------------------------------- graphs
+
+def is_acyclic(edges) -> bool:
+    """True if the directed graph given by (src, dst) pairs has no cycle (self-loops count)."""
+    edges = list(edges)
+    # A cycle only passes through nodes that are both a source and a target.
+    mids = {a for a, _ in edges}.intersection(b for _, b in edges)
+    if not mids:
+        return True
+    succ, indeg = {}, {}
+    for a, b in edges:
+        if a not in mids or b not in mids:
+            continue
+        succ.setdefault(a, []).append(b)
+        indeg[b] = indeg.get(b, 0) + 1
+        indeg.setdefault(a, 0)
+    ready = [n for n, d in indeg.items() if d == 0]
+    seen = 0
+    while ready:
+        n = ready.pop()
+        seen += 1
+        for m in succ.get(n, ()):
+            indeg[m] -= 1
+            if indeg[m] == 0:
+                ready.append(m)
+    return seen == len(indeg)
+
+
+def _reaches(succ: dict, start, goal) -> bool:
+    """True if goal == start or goal is reachable from start via succ (DFS)."""
+    if start == goal:
+        return True
+    stack, seen = [start], {start}
+    while stack:
+        for m in succ.get(stack.pop(), ()):
+            if m == goal:
+                return True
+            if m not in seen:
+                seen.add(m)
+                stack.append(m)
+    return False
+
+
+# --------------------------------------------------------------------------- genes
+
+class FastConnectionGene(DefaultConnectionGene):
+    """DefaultConnectionGene with the same mutate/crossover/copy results, less overhead.
+
+    Same attributes (weight: float, enabled: bool), same calls to random() and
+    gauss() in the same order as neat 2.0.0's generic attribute code.
+    """
+    _weight_attribute = DefaultConnectionGene._gene_attributes[0]
+
+    def mutate(self, config):
+        r = random()
+        rate = config.weight_mutate_rate
+        if r < rate:
+            w = self.weight + gauss(0.0, config.weight_mutate_power)
+            self.weight = max(min(w, config.weight_max_value), config.weight_min_value)
+        elif r < config.weight_replace_rate + rate:
+            self.weight = self._weight_attribute.init_value(config)
+        rate = config.enabled_mutate_rate + (config.enabled_rate_to_false_add if self.enabled
+                                             else config.enabled_rate_to_true_add)
+        if rate > 0 and random() < rate:
+            self.enabled = random() < 0.5
+
+    def copy(self):
+        new = object.__new__(type(self))
+        new.key = self.key
+        new.innovation = self.innovation
+        new.weight = self.weight
+        new.enabled = self.enabled
+        return new
+
+    def crossover(self, gene2):
+        if self.key != gene2.key or self.innovation != gene2.innovation:
+            raise AssertionError(f"crossover of different genes {self} and {gene2}")
+        new = object.__new__(type(self))
+        new.key = self.key
+        new.innovation = self.innovation
+        new.weight = self.weight if random() > 0.5 else gene2.weight
+        new.enabled = self.enabled if random() > 0.5 else gene2.enabled
+        if not self.enabled or not gene2.enabled:
+            if random() < 0.75:
+                new.enabled = False
+        return new
+
+
+# --------------------------------------------------------------------------- genomes
+
+class FastGenome(DefaultGenome):
+    """DefaultGenome with exact, fast crossover/distance and an indexer-safe config.
+
+    Crossover yields exactly what neat 2.0.0's does (same genes, attribute values and
+    random draws).  Stock checks `creates_cycle(list(child.connections), gene)` for
+    every inherited gene: O(E^2) per child.  The child inherits only genes of the
+    fitter parent, so its gene graph is always a subgraph of that parent's; if the
+    parent's gene graph is acyclic no check can fail and we skip them.  Otherwise an
+    incremental DFS reachability check gives the stock answer.  Connection genes are
+    FastConnectionGene; `distance` is stock arithmetic in stock order, inlined.
+    """
+
+    @classmethod
+    def parse_config(cls, param_dict):
+        param_dict["node_gene_type"] = DefaultNodeGene
+        param_dict["connection_gene_type"] = FastConnectionGene
+        return HierGenomeConfig(param_dict, cls.__name__)
+
+    def mutate(self, config):
+        # Structural step: same draws and thresholds as DefaultGenome.mutate.
+        p_add_node, p_del_node = config.node_add_prob, config.node_delete_prob
+        p_add_conn, p_del_conn = config.conn_add_prob, config.conn_delete_prob
+        if config.single_structural_mutation:
+            div = max(1, (p_add_node + p_del_node + p_add_conn + p_del_conn))
+            r = random()
+            if r < (p_add_node / div):
+                self.mutate_add_node(config)
+            elif r < ((p_add_node + p_del_node) / div):
+                self.mutate_delete_node(config)
+            elif r < ((p_add_node + p_del_node + p_add_conn) / div):
+                self.mutate_add_connection(config)
+            elif r < ((p_add_node + p_del_node + p_add_conn + p_del_conn) / div):
+                self.mutate_delete_connection()
+        else:
+            if random() < p_add_node:
+                self.mutate_add_node(config)
+            if random() < p_del_node:
+                self.mutate_delete_node(config)
+            if random() < p_add_conn:
+                self.mutate_add_connection(config)
+            if random() < p_del_conn:
+                self.mutate_delete_connection()
+        # Attribute step: FastConnectionGene.mutate inlined (one gene after another).
+        w_rate, w_power = config.weight_mutate_rate, config.weight_mutate_power
+        w_replace = config.weight_replace_rate + w_rate
+        w_max, w_min = config.weight_max_value, config.weight_min_value
+        init_weight = FastConnectionGene._weight_attribute.init_value
+        e_rate_on = config.enabled_mutate_rate + config.enabled_rate_to_false_add
+        e_rate_off = config.enabled_mutate_rate + config.enabled_rate_to_true_add
+        for cg in self.connections.values():
+            r = random()
+            if r < w_rate:
+                cg.weight = max(min(cg.weight + gauss(0.0, w_power), w_max), w_min)
+            elif r < w_replace:
+                cg.weight = init_weight(config)
+            e_rate = e_rate_on if cg.enabled else e_rate_off
+            if e_rate > 0 and random() < e_rate:
+                cg.enabled = random() < 0.5
+        for ng in self.nodes.values():
+            ng.mutate(config)
+
+    def distance(self, other, config):
+        node_distance = 0.0
+        disjoint_coef = config.compatibility_disjoint_coefficient
+        if self.nodes or other.nodes:
+            mine, theirs = self.nodes, other.nodes
+            disjoint = sum(1 for k in theirs if k not in mine)
+            for k, n1 in mine.items():
+                n2 = theirs.get(k)
+                if n2 is None:
+                    disjoint += 1
+                else:
+                    node_distance += n1.distance(n2, config)
+            node_distance = ((node_distance + disjoint_coef * disjoint)
+                             / max(len(mine), len(theirs)))
+        connection_distance = 0.0
+        if self.connections or other.connections:
+            mine, theirs = self.connections, other.connections
+            coef = config.compatibility_weight_coefficient
+            disjoint = sum(1 for k in theirs if k not in mine)
+            for k, c1 in mine.items():
+                c2 = theirs.get(k)
+                if c2 is None:
+                    disjoint += 1
+                else:
+                    d = abs(c1.weight - c2.weight)
+                    if c1.enabled != c2.enabled:
+                        d += 1.0
+                    connection_distance += d * coef
+            connection_distance = ((connection_distance + disjoint_coef * disjoint)
+                                   / max(len(mine), len(theirs)))
+        return node_distance + connection_distance
+
+    def configure_crossover(self, genome1, genome2, config):
+        if genome1.fitness > genome2.fitness:
+            fit, other = genome1, genome2
+        else:
+            fit, other = genome2, genome1
+        fit_by_inn = {cg.innovation: cg for cg in fit.connections.values()}
+        other_by_inn = {cg.innovation: cg for cg in other.connections.values()}
+        check = config.feed_forward and not is_acyclic(fit.connections)
+        succ = {}
+        child = self.connections
+        # Same set expression as stock, so the (hash-defined) iteration order and
+        # hence the sequence of random draws is identical.
+        for inn in set(fit_by_inn.keys()) | set(other_by_inn.keys()):
+            cg1 = fit_by_inn.get(inn)
+            if cg1 is None:
+                continue  # genes of the less fit parent only are never inherited
+            cg2 = other_by_inn.get(inn)
+            if cg2 is None:
+                gene = cg1.copy()
+            elif cg1.key != cg2.key:
+                warnings.warn(
+                    f"Innovation number collision: innovation {inn} assigned to both "
+                    f"{cg1.key} and {cg2.key}. Treating as disjoint genes.", RuntimeWarning)
+                gene = cg1.copy()
+            else:
+                gene = cg1.crossover(cg2)
+            if check:
+                i, o = gene.key
+                if _reaches(succ, o, i):
+                    continue
+                succ.setdefault(i, []).append(o)
+            child[gene.key] = gene
+
+        for key, ng1 in fit.nodes.items():
+            ng2 = other.nodes.get(key)
+            self.nodes[key] = ng1.copy() if ng2 is None else ng1.crossover(ng2)
+
+
+def pin_output_nodes(genome, genome_config) -> None:
+    """Reset every output node of genome to OUTPUT_NODE_ATTRIBUTES (in place)."""
+    for k in genome_config.output_keys:
+        ng = genome.nodes.get(k)
+        if ng is not None:
+            for name, value in OUTPUT_NODE_ATTRIBUTES.items():
+                setattr(ng, name, value)
+
+
+class HierGenome(FastGenome):
+    """FastGenome whose output nodes stay bias 0, response 1, identity, sum.
+
+    Pinning happens after configure_new, configure_crossover and mutate; it draws no
+    random numbers, so the random stream equals stock neat's.
+    """
+
+    def configure_new(self, config):
+        super().configure_new(config)
+        pin_output_nodes(self, config)
+
+    def configure_crossover(self, genome1, genome2, config):
+        super().configure_crossover(genome1, genome2, config)
+        pin_output_nodes(self, config)
+
+    def mutate(self, config):
+        super().mutate(config)
+        pin_output_nodes(self, config)
+
+
+# --------------------------------------------------------------------------- reproduction
+
+class HierReproduction(neat.DefaultReproduction):
+    """DefaultReproduction with JSON-able state (genome indexer, ancestors, innovations).
+
+    Reproduction is stock except that the cyclic garbage collector is paused during
+    `reproduce` (it creates ~E*pop gene objects, and gen-2 sweeps over them cost ~40%
+    of the time); speed comes mostly from FastGenome.
+    """
+
+    def reproduce(self, config, species, pop_size, generation):
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return super().reproduce(config, species, pop_size, generation)
+        finally:
+            if was_enabled:
+                gc.enable()
+
+    def peek_next_genome_key(self) -> int:
+        """Key the next child genome will get."""
+        nxt = next(self.genome_indexer)
+        self.genome_indexer = count(nxt)
+        return nxt
+
+    def get_state(self, keep_ancestors=None) -> dict:
+        """Plain-JSON state; ancestors only for keys in keep_ancestors (all if None)."""
+        anc = self.ancestors if keep_ancestors is None else {
+            k: self.ancestors[k] for k in keep_ancestors if k in self.ancestors}
+        tr = self.innovation_tracker
+        return {
+            "next_genome_key": self.peek_next_genome_key(),
+            "ancestors": [[k, list(v)] for k, v in anc.items()],
+            "innovation_counter": tr.global_counter,
+            "generation_innovations": [[a, b, t, n] for (a, b, t), n
+                                       in tr.generation_innovations.items()],
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Inverse of get_state (input already validated)."""
+        self.genome_indexer = count(int(state["next_genome_key"]))
+        self.ancestors = {int(k): tuple(int(p) for p in v) for k, v in state["ancestors"]}
+        self.innovation_tracker.global_counter = int(state["innovation_counter"])
+        self.innovation_tracker.generation_innovations = {
+            (int(a), int(b), str(t)): int(n) for a, b, t, n in state["generation_innovations"]}

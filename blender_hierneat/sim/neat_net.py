@@ -1,0 +1,323 @@
+"""Compile module hierarchies of NEAT genomes into one batched numpy network.
+
+An individual is a list of module genomes (earlier ones frozen, the last evolving).
+They are merged into one feed-forward network: input pins and output nodes are
+shared, hidden nodes are renamed per module (module index, key), and the
+contributions of all modules into an output node are summed.  A network output is
+the raw sum into its output node (output-node bias/response/activation are ignored;
+HierGenome keeps them at 0/1/identity anyway).  Hidden node value =
+activation(bias + response * sum(w * source)), as in neat-python.
+
+Bitwise reproducibility: each node's sum is folded sequentially over its incoming
+connections in canonical order (module index, then source key), one numpy
+elementwise add per rank, with no padding; elementwise ufuncs on contiguous arrays
+do not depend on the batch around an element.  So an individual's outputs are
+bit-identical whether it is compiled alone or in any batch (no BLAS, no reductions).
+Transcendental ufuncs (tanh, exp, ...) may differ in the last bit between CPUs whose
+numpy SIMD dispatch differs; on one machine they are stable.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .neat_genome import ControllerError
+
+__all__ = ["BatchedNet", "compile_networks", "ACTIVATIONS"]
+
+_SELU_LAMBDA = 1.0507009873554804934193349852946
+_SELU_ALPHA = 1.6732632423543772848170429916717
+
+
+def _inv(z):
+    with np.errstate(divide="ignore", over="ignore"):
+        r = 1.0 / z
+    r[z == 0.0] = 0.0
+    return r
+
+
+def _exp_neg_part(z):
+    return np.exp(np.minimum(z, 0.0)) - 1
+
+
+#: numpy versions of neat-python's built-in activations (same formulas and clamps).
+ACTIVATIONS = {
+    "sigmoid": lambda z: 1.0 / (1.0 + np.exp(-np.clip(5.0 * z, -60.0, 60.0))),
+    "tanh": lambda z: np.tanh(np.clip(2.5 * z, -60.0, 60.0)),
+    "sin": lambda z: np.sin(np.clip(5.0 * z, -60.0, 60.0)),
+    "gauss": lambda z: np.exp(-5.0 * np.clip(z, -3.4, 3.4) ** 2),
+    "relu": lambda z: np.where(z > 0.0, z, 0.0),
+    "elu": lambda z: np.where(z > 0.0, z, _exp_neg_part(z)),
+    "lelu": lambda z: np.where(z > 0.0, z, 0.005 * z),
+    "selu": lambda z: np.where(z > 0.0, _SELU_LAMBDA * z,
+                               _SELU_LAMBDA * _SELU_ALPHA * _exp_neg_part(z)),
+    "softplus": lambda z: 0.2 * np.log(1 + np.exp(np.clip(5.0 * z, -60.0, 60.0))),
+    "identity": lambda z: z,
+    "clamped": lambda z: np.clip(z, -1.0, 1.0),
+    "inv": _inv,
+    "log": lambda z: np.log(np.maximum(z, 1e-7)),
+    "exp": lambda z: np.exp(np.clip(z, -60.0, 60.0)),
+    "abs": np.abs,
+    "hat": lambda z: np.maximum(0.0, 1 - np.abs(z)),
+    "square": lambda z: z ** 2,
+    "cube": lambda z: z ** 3,
+}
+
+
+class _Layer:
+    """Nodes of one depth across the batch, sorted by descending fan-in.
+
+    src/w: (C,) gather indices into the flat value buffer and weights, rank-major:
+    rank r holds the r-th incoming connection of the first counts[r] nodes.
+    """
+    __slots__ = ("src", "w", "ranks", "n", "bias", "resp", "groups", "dst")
+
+    def __init__(self, records, n_slots, dst_stride, hidden):
+        records.sort(key=lambda r: -len(r[2]))                # stable
+        self.n = len(records)
+        fan = [len(r[2]) for r in records]
+        pos, rank, src, w = [], [], [], []
+        for p, rec in enumerate(records):
+            base = rec[0] * n_slots
+            for k, (s, weight) in enumerate(rec[2]):
+                pos.append(p)
+                rank.append(k)
+                src.append(base + s)
+                w.append(weight)
+        order = np.lexsort((np.asarray(pos, dtype=np.int64), np.asarray(rank, dtype=np.int64)))
+        self.src = np.asarray(src, dtype=np.intp)[order]
+        self.w = np.asarray(w, dtype=np.float64)[order]
+        counts = np.bincount(np.asarray(rank, dtype=np.int64), minlength=max(fan, default=0))
+        offsets = np.concatenate(([0], np.cumsum(counts)[:-1])) if len(counts) else []
+        self.ranks = [(int(o), int(c)) for o, c in zip(offsets, counts)]
+        self.dst = np.asarray([r[0] * dst_stride + r[1] for r in records], dtype=np.intp)
+        if hidden:
+            self.bias = np.asarray([r[3] for r in records], dtype=np.float64)
+            resp = np.asarray([r[4] for r in records], dtype=np.float64)
+            self.resp = None if np.all(resp == 1.0) else resp      # 1.0 * s == s exactly
+            acts = [r[5] for r in records]
+            names = sorted(set(acts))
+            if len(names) == 1:
+                self.groups = [(ACTIVATIONS[names[0]], None)]
+            else:
+                arr = np.asarray(acts)
+                self.groups = [(ACTIVATIONS[n], np.flatnonzero(arr == n)) for n in names]
+
+    def sums(self, values):
+        """(n,) sequential per-node sums of w * values[src]."""
+        prod = values.take(self.src)
+        prod *= self.w
+        s = np.zeros(self.n)
+        if self.ranks:
+            c0 = self.ranks[0][1]
+            s[:c0] = prod[:c0]
+            for off, c in self.ranks[1:]:
+                s[:c] += prod[off:off + c]
+        return s
+
+    def activations(self, s):
+        z = s if self.resp is None else self.resp * s
+        z = z + self.bias
+        if self.groups[0][1] is None:
+            return self.groups[0][0](z)
+        out = np.empty_like(z)
+        for f, idx in self.groups:
+            out[idx] = f(z[idx])
+        return out
+
+
+class BatchedNet:
+    """Compiled batch of merged networks; see compile_networks.
+
+    Attributes: n_individuals (B), n_inputs, n_outputs, n_layers (hidden depths),
+    n_hidden (per individual, after pruning), n_connections (per individual).
+    """
+
+    def __init__(self, n_individuals, n_inputs, n_outputs, n_slots, layers, out_layer,
+                 n_hidden, n_connections):
+        self.n_individuals = n_individuals
+        self.n_inputs = n_inputs
+        self.n_outputs = n_outputs
+        self._n_slots = n_slots
+        self._layers = layers
+        self._out = out_layer
+        self.n_layers = len(layers)
+        self.n_hidden = n_hidden
+        self.n_connections = n_connections
+
+    def activate(self, x) -> np.ndarray:
+        """x: (B, n_inputs) float64, row b for individual b -> (B, n_outputs) float64."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (self.n_individuals, self.n_inputs):
+            raise ValueError(f"activate: expected shape {(self.n_individuals, self.n_inputs)}, "
+                             f"got {x.shape}")
+        values = np.empty((self.n_individuals, self._n_slots))
+        values[:, :self.n_inputs] = x
+        values[:, self.n_inputs] = 0.0          # source of exposed nodes of disabled modules
+        flat = values.reshape(-1)
+        for layer in self._layers:
+            flat[layer.dst] = layer.activations(layer.sums(flat))
+        out = np.zeros(self.n_individuals * self.n_outputs)
+        if self._out.n:
+            out[self._out.dst] = self._out.sums(flat)
+        return out.reshape(self.n_individuals, self.n_outputs)
+
+
+def _extract(genome, m, n_module_inputs, n_outputs, where):
+    """Enabled connections sorted by key and hidden-node attributes of one module."""
+    conns = []
+    for (i, o), cg in sorted(genome.connections.items()):
+        if not cg.enabled:
+            continue
+        w = float(cg.weight)
+        if not np.isfinite(w):
+            raise ControllerError(f"{where} connection {i}->{o}: weight {w!r} is not finite")
+        if o < 0:
+            raise ControllerError(f"{where} connection {i}->{o}: connection into input pin")
+        if o >= n_outputs and o not in genome.nodes:
+            raise ControllerError(f"{where} connection {i}->{o}: dangling, no node {o}")
+        if i < 0:
+            if -i > n_module_inputs:
+                raise ControllerError(f"{where} connection {i}->{o}: dangling, no input pin {i} "
+                                      f"(module has {n_module_inputs} inputs)")
+        elif i < n_outputs:
+            raise ControllerError(f"{where} connection {i}->{o}: connection out of output node")
+        elif i not in genome.nodes:
+            raise ControllerError(f"{where} connection {i}->{o}: dangling, no node {i}")
+        conns.append((i, o, w))
+    hidden = {}
+    for k, ng in genome.nodes.items():
+        if k < n_outputs:
+            continue
+        if ng.aggregation != "sum":
+            raise ControllerError(f"{where} node {k}: unsupported aggregation {ng.aggregation!r}")
+        if ng.activation not in ACTIVATIONS:
+            raise ControllerError(f"{where} node {k}: unknown activation {ng.activation!r}")
+        bias, resp = float(ng.bias), float(ng.response)
+        if not (np.isfinite(bias) and np.isfinite(resp)):
+            raise ControllerError(f"{where} node {k}: bias/response not finite")
+        hidden[k] = (bias, resp, ng.activation)
+    return conns, hidden
+
+
+def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
+                     module_enabled=None, exposed=None) -> BatchedNet:
+    """Merge each individual's module genomes and compile the batch.
+
+    individuals: B lists of M genomes each (module order; same M for all).
+    n_inputs / n_outputs: shared pins (keys -1..-n_inputs and 0..n_outputs-1).
+    module_enabled: M bools (default all True); a disabled module contributes nothing
+      (and hidden nodes it exposes read as 0).
+    exposed: optional M lists of (source_module, hidden_key): module m's extra input
+      pin -(n_inputs + 1 + j) reads the activation of hidden node hidden_key of the
+      earlier module source_module (so module m's genome has n_inputs + len(exposed[m])
+      inputs).  Only enabled connections count; nodes not on a path to an output are
+      dropped.  Raises ControllerError for dangling/cyclic/invalid genes.
+    """
+    individuals = [list(ind) for ind in individuals]
+    if not individuals:
+        raise ValueError("compile_networks: no individuals")
+    n_mod = len(individuals[0])
+    if any(len(ind) != n_mod for ind in individuals):
+        raise ValueError("compile_networks: every individual needs the same number of modules")
+    enabled = [True] * n_mod if module_enabled is None else [bool(e) for e in module_enabled]
+    exposed = [[] for _ in range(n_mod)] if exposed is None else [list(e) for e in exposed]
+    if len(enabled) != n_mod or len(exposed) != n_mod:
+        raise ValueError(f"compile_networks: module_enabled/exposed need {n_mod} entries")
+    for m, ex in enumerate(exposed):
+        for sm, key in ex:
+            if not 0 <= sm < m:
+                raise ValueError(f"compile_networks: module {m} exposes a node of module {sm}, "
+                                 f"which is not an earlier module")
+    zero = n_inputs                              # slot of the constant 0
+    cache = {}
+
+    def module_part(genome, m):
+        """Cached [(dst, src, w)] and hidden attrs of module m; ids are module-local."""
+        hit = cache.get((id(genome), m))
+        if hit is not None:
+            return hit
+        conns, hidden = _extract(genome, m, n_inputs + len(exposed[m]), n_outputs,
+                                 f"module {m} genome {genome.key}")
+        edges = []
+        for i, o, w in conns:
+            if i < 0:
+                j = -i - 1
+                if j < n_inputs:
+                    src = j
+                else:
+                    sm, skey = exposed[m][j - n_inputs]
+                    src = (sm, skey) if enabled[sm] else zero
+            else:
+                src = (m, i)
+            edges.append((o if o < n_outputs else (m, o), src, w))
+        hit = cache[(id(genome), m)] = (edges, {(m, k): v for k, v in hidden.items()}, genome)
+        return hit
+
+    per_layer, out_records, n_hidden, n_conns, slot_tables = {}, [], [], [], []
+    for b, ind in enumerate(individuals):
+        incoming, attrs = {}, {}
+        for m, genome in enumerate(ind):
+            if not enabled[m]:
+                continue
+            edges, hidden, _ = module_part(genome, m)
+            attrs.update(hidden)
+            for dst, src, w in edges:
+                incoming.setdefault(dst, []).append((src, w))
+        # keep what an output depends on
+        need, stack = set(), [o for o in range(n_outputs) if o in incoming]
+        while stack:
+            for src, _ in incoming.get(stack.pop(), ()):
+                if isinstance(src, tuple) and src not in need:
+                    if src not in attrs:
+                        raise ControllerError(f"individual {b}: exposed/hidden node "
+                                              f"{src[1]} of module {src[0]} does not exist")
+                    need.add(src)
+                    stack.append(src)
+        depth = _depths(need, incoming, b)
+        order = sorted(need, key=lambda h: (depth[h], h))
+        slot = {h: n_inputs + 1 + i for i, h in enumerate(order)}
+        n_hidden.append(len(order))
+        count = 0
+        for h in order:
+            fan = [(slot[s] if isinstance(s, tuple) else s, w) for s, w in incoming.get(h, ())]
+            count += len(fan)
+            per_layer.setdefault(depth[h], []).append((b, slot[h], fan) + attrs[h])
+        for o in range(n_outputs):
+            if o in incoming:
+                fan = [(slot[s] if isinstance(s, tuple) else s, w) for s, w in incoming[o]]
+                count += len(fan)
+                out_records.append((b, o, fan))
+        n_conns.append(count)
+        slot_tables.append(slot)
+    n_slots = n_inputs + 1 + max(n_hidden, default=0)
+    layers = [_Layer(per_layer[d], n_slots, n_slots, True) for d in sorted(per_layer)]
+    out_layer = _Layer(out_records, n_slots, n_outputs, False)
+    return BatchedNet(len(individuals), n_inputs, n_outputs, n_slots, layers, out_layer,
+                      n_hidden, n_conns)
+
+
+def _depths(nodes, incoming, b):
+    """Longest-path depth (inputs 0) of each hidden node; ControllerError on a cycle."""
+    depth = {}
+    for root in nodes:
+        if root in depth:
+            continue
+        stack, on_path = [(root, iter(incoming.get(root, ())))], {root}
+        while stack:
+            node, it = stack[-1]
+            advanced = False
+            for src, _ in it:
+                if isinstance(src, tuple) and src not in depth:
+                    if src in on_path:
+                        raise ControllerError(f"individual {b}: cycle through hidden node "
+                                              f"{src[1]} of module {src[0]}")
+                    on_path.add(src)
+                    stack.append((src, iter(incoming.get(src, ()))))
+                    advanced = True
+                    break
+            if not advanced:
+                stack.pop()
+                on_path.discard(node)
+                depth[node] = 1 + max((depth[s] for s, _ in incoming.get(node, ())
+                                       if isinstance(s, tuple)), default=0)
+    return depth

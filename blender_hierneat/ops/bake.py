@@ -21,6 +21,7 @@ import numpy as np
 
 from ..sim.trajectory import Trajectory, TrajectoryError, make_continuous
 
+BAKED_MARK = "hierneat_baked"
 _LEGACY = not (bpy.app.version >= (4, 4, 0))
 
 
@@ -151,9 +152,13 @@ def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_s
     else:
         location = delta_arm
 
-    armature_obj.animation_data_create()
+    anim = armature_obj.animation_data_create()
+    previous = anim.action
     action = bpy.data.actions.new(f"{armature_obj.name}_hierneat")
+    action[BAKED_MARK] = True
     new_fcurve = _fcurve_factory(armature_obj, action)
+    if previous is not None and previous.get(BAKED_MARK) and previous.users == 0:
+        bpy.data.actions.remove(previous)   # an earlier bake nobody else uses: replace, do not pile up
     root_name = traj.root_bone
     for k in range(3):
         _fill(new_fcurve(f'pose.bones["{_escape(root_name)}"].location', k, root_name), frames, location[:, k])

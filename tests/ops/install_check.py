@@ -1,0 +1,52 @@
+"""Run in a fresh Python with bpy (see test_ops_install.py): install the extension zip into the
+user repository of a temporary BLENDER_USER_RESOURCES, enable it, use it, disable it.
+
+usage: python install_check.py <zip> <out-dir>; prints one JSON line "RESULT {...}" at the end.
+"""
+
+import importlib
+import json
+import os
+import sys
+
+import bpy
+
+zip_path, out_dir = sys.argv[1], sys.argv[2]
+result = {}
+bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+result["install"] = sorted(bpy.ops.extensions.package_install_files(
+    filepath=zip_path, repo="user_default", enable_on_install=True))
+module = importlib.import_module("bl_ext.user_default.blender_hierneat")
+result["module_file"] = module.__file__
+result["package"] = module.__package__
+
+# the wheels Blender installed for the extension must load (bundled mujoco with Blender's numpy)
+site = os.path.join(bpy.utils.user_resource("EXTENSIONS"), ".local", "lib",
+                    f"python{sys.version_info.major}.{sys.version_info.minor}", "site-packages")
+result["site_packages"] = sorted(os.listdir(site)) if os.path.isdir(site) else []
+sys.path.insert(0, site)
+for name in [m for m in sys.modules if m == "mujoco" or m.startswith("mujoco.") or m == "neat"
+             or m.startswith("neat.")]:
+    del sys.modules[name]
+import mujoco  # noqa: E402
+import neat  # noqa: E402
+
+result["mujoco_file"] = mujoco.__file__
+result["neat_file"] = neat.__file__
+
+result["add_humanoid"] = sorted(bpy.ops.hierneat.add_humanoid())
+rig_files = importlib.import_module("bl_ext.user_default.blender_hierneat.sim.rig_files")
+result["rig_path"] = rig_files.find_rig()
+xml = os.path.join(out_dir, "installed.xml")
+result["export_mjcf"] = sorted(bpy.ops.hierneat.export_mjcf(filepath=xml))
+model = mujoco.MjModel.from_xml_path(xml)
+result["nbody"] = model.nbody
+result["panel"] = bpy.types.Panel.bl_rna_get_subclass_py("HIERNEAT_PT_main") is not None
+
+import addon_utils  # noqa: E402
+
+addon_utils.disable("bl_ext.user_default.blender_hierneat", default_set=True)
+result["after_disable"] = hasattr(bpy.types.Scene, "hierneat") or hasattr(bpy.ops.hierneat, "add_humanoid") \
+    and bpy.types.Operator.bl_rna_get_subclass_py("HIERNEAT_OT_add_humanoid") is not None
+print("RESULT " + json.dumps(result))
+sys.stdout.flush()

@@ -1,12 +1,49 @@
-"""Shared paths and small builders for the tests in tests/ops (imported as a plain module)."""
+"""Shared paths, fixtures and small builders for the tests in tests/ops (imported as a plain module).
+
+Modules that need Blender start with ``bpy = pytest.importorskip("bpy", reason=BPY_REASON)``
+(so they skip, with that reason, only where bpy cannot be imported; CI installs
+bpy==5.0.1) and then ``from ops_helpers import addon, fresh_blender_file``:
+every test starts from an empty factory-startup file with the add-on registered.
+(No conftest.py here: tests/conftest.py is imported as ``conftest`` by other tests.)
+"""
 
 from __future__ import annotations
 
 import os
+import sys
+
+import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
 DEFAULT_RIG = os.path.join(ROOT, "rigs", "humanoid16.json")
 BPY_REASON = "bpy is not importable here (install it: pip install bpy==5.0.1)"
+
+
+@pytest.fixture(scope="session")
+def addon():
+    """The add-on, registered for the session (idempotent: several modules import this fixture)."""
+    bpy = pytest.importorskip("bpy", reason=BPY_REASON)
+    import blender_hierneat
+
+    if not hasattr(bpy.types.Scene, "hierneat"):
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        blender_hierneat.register()
+    yield blender_hierneat
+    if hasattr(bpy.types.Scene, "hierneat"):
+        blender_hierneat.unregister()
+
+
+@pytest.fixture(autouse=True)
+def fresh_blender_file(addon):
+    """An empty factory-startup file before each test, with the add-on registered."""
+    import bpy
+
+    if not hasattr(bpy.types.Scene, "hierneat"):
+        addon.register()
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    yield
 
 
 # ---------------------------------------------------------------- a small rig

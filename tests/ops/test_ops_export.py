@@ -11,7 +11,7 @@ import pytest
 from ops_helpers import BPY_REASON, DEFAULT_RIG
 
 bpy = pytest.importorskip("bpy", reason=BPY_REASON)
-pytestmark = pytest.mark.bpy
+from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 from blender_hierneat.ops import export as export_mod  # noqa: E402
 from blender_hierneat.ops.bake import bake_trajectory  # noqa: E402

@@ -11,7 +11,7 @@ import pytest
 from ops_helpers import BPY_REASON, ROOT
 
 bpy = pytest.importorskip("bpy", reason=BPY_REASON)
-pytestmark = pytest.mark.bpy
+from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 WHEEL_CACHE = os.environ.get("HIERNEAT_WHEEL_CACHE", os.path.expanduser("~/.cache/blender_hierneat/wheels"))
 PLATFORMS = ("linux-x64", "macos-arm64", "windows-x64")

@@ -9,7 +9,7 @@ import pytest
 from ops_helpers import BPY_REASON, ROOT
 
 bpy = pytest.importorskip("bpy", reason=BPY_REASON)
-pytestmark = pytest.mark.bpy
+from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 OPERATORS = ("add_humanoid", "guess_roles", "export_mjcf", "bake", "export_animation")
 CLASSES = ("HIERNEAT_OT_add_humanoid", "HIERNEAT_OT_bake", "HIERNEAT_PT_main", "HIERNEAT_PT_rig",

@@ -9,7 +9,7 @@ from ops_helpers import (BIPED, BPY_REASON, DEFAULT_RIG, activate, assert_same_s
                          parent_meshes_to_bones, skin_mesh, small_spec)
 
 bpy = pytest.importorskip("bpy", reason=BPY_REASON)
-pytestmark = pytest.mark.bpy
+from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 from blender_hierneat.ops.rig_extract import extract_rigspec  # noqa: E402
 from blender_hierneat.sim.armature_import import ImportOptions  # noqa: E402

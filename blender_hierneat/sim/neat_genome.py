@@ -33,6 +33,7 @@ from neat.genome import DefaultGenome, DefaultGenomeConfig
 __all__ = [
     "ControllerError", "NeatSettings", "HierNeatConfig", "make_neat_config",
     "HierGenomeConfig", "FastConnectionGene", "FastGenome", "HierGenome", "HierReproduction",
+    "HierStagnation",
     "OUTPUT_NODE_ATTRIBUTES", "pin_output_nodes", "is_acyclic",
 ]
 
@@ -147,6 +148,9 @@ class NeatSettings:
         if self.species_elitism < 1:
             bad("species_elitism", "must be >= 1 (otherwise all species can stagnate "
                                    "away and the population goes extinct)")
+        if self.species_elitism * max(self.min_species_size, self.elitism) > self.pop_size:
+            bad("species_elitism", "species_elitism * max(min_species_size, elitism) must be "
+                                   "<= pop_size")
         if self.max_stagnation < 1:
             bad("max_stagnation", "must be >= 1")
         if self.species_fitness_func not in ("max", "min", "mean", "median", "median2"):
@@ -300,7 +304,7 @@ def make_neat_config(n_inputs: int, n_outputs: int, settings: NeatSettings | Non
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"make_neat_config: {name} must be an int >= 1 (got {v!r})")
     return HierNeatConfig(genome_type or HierGenome, reproduction_type or HierReproduction,
-                          neat.DefaultSpeciesSet, neat.DefaultStagnation,
+                          neat.DefaultSpeciesSet, HierStagnation,
                           _neat_sections(n_inputs, n_outputs, settings), settings)
 
 
@@ -556,15 +560,49 @@ class HierGenome(FastGenome):
 
 # --------------------------------------------------------------------------- reproduction
 
+class HierStagnation(neat.DefaultStagnation):
+    """DefaultStagnation that also retires the least fit species beyond max_species.
+
+    neat 2.0.0 raises "Configuration conflict: population size ... is less than
+    num_species * min_species_size" mid-run when speciation makes more species than
+    pop_size // max(min_species_size, elitism).  HierReproduction sets max_species to
+    that bound before each reproduce; the excess, least fit (by species fitness)
+    non-stagnant species are marked stagnant (removed).  Below the bound, or with
+    max_species None, this is exactly DefaultStagnation.
+    """
+    max_species = None
+
+    def update(self, species_set, generation):
+        result = super().update(species_set, generation)   # ascending species fitness
+        if self.max_species is None:
+            return result
+        alive = [i for i, (_, _, stagnant) in enumerate(result) if not stagnant]
+        excess = len(alive) - self.max_species
+        if excess <= 0:
+            return result
+        result = list(result)
+        for i in alive[:excess]:
+            sid, s, _ = result[i]
+            result[i] = (sid, s, True)
+        self.reporters.info(f"{excess} least fit species removed: more species than "
+                            f"pop_size // max(min_species_size, elitism) = {self.max_species}")
+        return result
+
+
 class HierReproduction(neat.DefaultReproduction):
     """DefaultReproduction with JSON-able state (genome indexer, ancestors, innovations).
 
-    Reproduction is stock except that the cyclic garbage collector is paused during
+    Reproduction is stock except that (1) the cyclic garbage collector is paused during
     `reproduce` (it creates ~E*pop gene objects, and gen-2 sweeps over them cost ~40%
-    of the time); speed comes mostly from FastGenome.
+    of the time) and (2) it tells a HierStagnation how many species fit, so that too
+    many species cull the least fit ones instead of crashing (see HierStagnation).
+    Speed comes mostly from FastGenome.
     """
 
     def reproduce(self, config, species, pop_size, generation):
+        if isinstance(self.stagnation, HierStagnation):
+            rc = self.reproduction_config
+            self.stagnation.max_species = pop_size // max(rc.min_species_size, rc.elitism, 1)
         was_enabled = gc.isenabled()
         gc.disable()
         try:

@@ -6,8 +6,7 @@ reported as ``{'WARNING'}``. An unexpected exception is reported too (with the
 traceback on the console), never left to break the UI.
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: Blender reads the property annotations as objects.
 import os
 import traceback
 from typing import Callable

@@ -8,8 +8,7 @@ CLASSES before ``HIERNEAT_PG_scene`` and a PointerProperty to that class.
 The operators turn these into plain ``sim`` dataclasses (:func:`import_options`).
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: Blender reads the property annotations as objects.
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, PointerProperty, StringProperty
 

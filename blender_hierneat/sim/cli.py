@@ -1,7 +1,8 @@
 """Command line: ``python -m blender_hierneat.sim <command> [options]``.
 
 Commands: ``mjcf`` (rig -> MuJoCo XML), ``simulate`` (the rest-pose humanoid
-held by PD alone), ``bench-raw`` (MuJoCo throughput on the model).
+held by PD alone), ``train``, ``evaluate``, ``play``, ``plot``, ``bench``,
+``bench-raw`` (MuJoCo throughput on the model), ``demo`` (the main job).
 """
 
 from __future__ import annotations
@@ -81,6 +82,130 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _modules_arg(text: Optional[str]) -> Optional[list[str]]:
+    if text is None:
+        return None
+    mods = [m.strip() for m in text.split(",") if m.strip()]
+    if not mods:
+        raise ValueError("--modules is empty")
+    return mods
+
+
+def _seed_arg(text: str) -> int:
+    try:
+        v = int(text, 10)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be a whole number, got {text!r}") from None
+    if not 0 <= v <= 2 ** 31 - 1:
+        raise argparse.ArgumentTypeError(f"seed must be in 0..{2 ** 31 - 1}, got {v}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text, 10)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {v}")
+    return v
+
+
+def cmd_train(args) -> int:
+    from .train import Cancelled, Trainer, TrainSettings, install_stop_handlers
+    from .events import EventLog
+
+    spec = _load_rig(args.rig)
+    events = EventLog(args.events, progress=None if not args.quiet else False)
+    try:
+        if args.resume and os.path.exists(os.path.join(args.resume, "checkpoint.json")):
+            trainer = Trainer.resume(spec, args.resume, workers=args.workers, events=events)
+            print(f"resuming from {args.resume}", file=sys.stderr)
+        else:
+            settings = TrainSettings(seed=args.seed, baseline=args.baseline, population=args.population)
+            if args.settings:
+                with open(args.settings, encoding="utf-8") as fh:
+                    settings = TrainSettings.from_dict({**settings.to_dict(), **json.load(fh)})
+                settings.seed, settings.baseline, settings.population = args.seed, args.baseline, args.population
+            mods = _modules_arg(args.modules)
+            if mods:
+                settings.modules = mods
+            if args.generations:
+                settings.generations = {m: args.generations for m in settings.modules}
+            settings.validate()
+            trainer = Trainer(spec, settings, workers=args.workers, events=events, checkpoint_dir=args.resume)
+        install_stop_handlers(trainer, watch_stdin=args.watch_stdin)
+        try:
+            ctl = trainer.run()
+        except Cancelled:
+            trainer.save_checkpoint()
+            partial = trainer.controller(partial=True)
+            if partial.modules:
+                partial.save(args.out)
+                events.emit("cancelled", controller=args.out, modules=partial.module_names())
+                print(f"\ncancelled: wrote the best controller so far to {args.out}", file=sys.stderr)
+            else:
+                events.emit("cancelled", controller=None, modules=[])
+                print("\ncancelled before any generation finished: no controller written", file=sys.stderr)
+            return 130
+        ctl.save(args.out)
+        events.emit("done", controller=args.out, modules=ctl.module_names())
+        print(f"\nwrote {args.out} (modules: {', '.join(ctl.module_names())})", file=sys.stderr)
+        return 0
+    except Exception as exc:  # the event stream must say why a job died
+        events.emit("error", message=f"{type(exc).__name__}: {exc}")
+        raise
+    finally:
+        events.close()
+
+
+def cmd_evaluate(args) -> int:
+    from .controller import Controller
+    from .playback import evaluate_controller
+
+    ctl = Controller.load(args.controller)
+    out = evaluate_controller(ctl, enabled=_modules_arg(args.modules), trials=args.trials, seed=args.seed,
+                              workers=args.workers)
+    text = json.dumps(out)
+    print(text)
+    if args.out:
+        from .rig import atomic_write_text
+
+        atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+def cmd_play(args) -> int:
+    from .controller import Controller
+    from .playback import play
+
+    ctl = Controller.load(args.controller)
+    traj, res = play(ctl, enabled=_modules_arg(args.modules), seconds=args.seconds, fps=args.fps,
+                     pushes=args.pushes, reach=args.reach, seed=args.seed)
+    if args.out:
+        traj.save(args.out)
+    print(json.dumps({"frames": traj.frame_count, "fps": traj.fps, "fell": bool(res.failure[0] != 0),
+                      "reach_end_errors_m": [round(e, 4) for e in res.reach_end_errors[0]],
+                      "out": args.out}))
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from .plot import plot_runs
+
+    print(plot_runs(args.events, args.out))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    spec = _load_rig(args.rig)
+    result = run_bench(spec, population=args.population, seconds=args.seconds, repeats=args.repeats)
+    print(json.dumps(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m blender_hierneat.sim",
                                  description="blender_hierneat simulation, evolution and playback")
@@ -96,6 +221,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rig")
     p.add_argument("--seconds", type=float, default=20.0)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("train", help="evolve a controller (hierarchical by default)")
+    p.add_argument("--rig")
+    p.add_argument("--modules", help="comma-separated, in order (default posing,standing,reaching)")
+    p.add_argument("--out", required=True, help="controller JSON to write")
+    p.add_argument("--baseline", action="store_true", help="evolve the last module's task from scratch in one network")
+    p.add_argument("--seed", type=_seed_arg, default=1)
+    p.add_argument("--population", type=_positive_int, default=150)
+    p.add_argument("--generations", type=_positive_int, help="generations per module (default: per-module budget)")
+    p.add_argument("--workers", type=int, default=0, help="simulation threads (0: all cores)")
+    p.add_argument("--events", help="append job events (JSON lines) here")
+    p.add_argument("--resume", metavar="DIR", help="checkpoint folder: written every generation; resumed if present")
+    p.add_argument("--settings", help="JSON file of TrainSettings overrides (tasks, NEAT, budgets)")
+    p.add_argument("--watch-stdin", action="store_true", help="stop cleanly when stdin closes (parent died)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="behaviour figures of a controller, as one JSON object")
+    p.add_argument("--controller", required=True)
+    p.add_argument("--modules", help="modules switched on (default: all)")
+    p.add_argument("--trials", type=_positive_int, default=20)
+    p.add_argument("--seed", type=_seed_arg, default=12345)
+    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--out", help="also write the JSON here")
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("play", help="play a controller and write a Trajectory")
+    p.add_argument("--controller", required=True)
+    p.add_argument("--modules")
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--pushes", action="store_true", help="random pushes at the pelvis")
+    p.add_argument("--reach", action="store_true", help="run the reach FSM with random targets")
+    p.add_argument("--seed", type=_seed_arg, default=0)
+    p.add_argument("--out", help="Trajectory JSON")
+    p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("plot", help="fitness vs generation and wall time from event files (PNG)")
+    p.add_argument("events", nargs="+", help="event files (JSON lines) of hierarchical and baseline runs")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("bench", help="evaluation vs raw rollout, and stock neat-python vs ours, same run")
+    p.add_argument("--rig")
+    p.add_argument("--population", type=_positive_int, default=150)
+    p.add_argument("--seconds", type=float, default=5.0)
+    p.add_argument("--repeats", type=_positive_int, default=3)
+    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("demo", help="the main job on a rig: model -> checks (-> train -> evaluate -> plot)")
     p.add_argument("--rig")

@@ -22,7 +22,7 @@ import numpy as np
 
 from .layout import InputBuilder, Layout, heading, targets_from_outputs
 from .mjcf import CompiledModel
-from .tasks import OBJECTIVES, PHASE_REACH, Schedule, TaskSettings, fitness_fw
+from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fitness_fw
 
 FAIL_NONE, FAIL_FELL, FAIL_COM, FAIL_POSE, FAIL_DIVERGED = 0, 1, 2, 3, 4
 FAIL_NAMES = {FAIL_NONE: "none", FAIL_FELL: "fell", FAIL_COM: "com", FAIL_POSE: "pose",
@@ -79,10 +79,33 @@ class EpisodeRunner:
             self._batches[n] = b
         return b
 
-    def run(self, net, n: int, task: TaskSettings, schedule: Schedule, *, record: bool = False,
+    def run(self, net, n: int, task: TaskSettings, schedule, *, record: bool = False,
             terminate: bool = True) -> EpisodeResult:
-        """Run one episode of ``n`` individuals; ``net.activate(x (n, n_in)) -> (n, n_out)``."""
+        """Run one episode of ``n`` individuals; ``net.activate(x (n, n_in)) -> (n, n_out)``.
+
+        ``schedule``: one Schedule for all, or a list of n (one per individual, same length).
+        """
         import mujoco.batch
+
+        schedules = schedule if isinstance(schedule, (list, tuple)) else [schedule]
+        if len(schedules) not in (1, n):
+            raise ValueError(f"need 1 or {n} schedules, got {len(schedules)}")
+        K = schedules[0].control_steps
+        if any(sc.control_steps != K for sc in schedules):
+            raise ValueError("schedules differ in length")
+        phases = np.stack([sc.phase for sc in schedules])                   # (S, K)
+        targets_rel = np.stack([sc.target_rel for sc in schedules])         # (S, K, 3)
+        forces = np.stack([[sc.force_at(k) for k in range(K)] for sc in schedules])  # (S, K, 3)
+        given_world = None
+        if any(sc.target_world is not None for sc in schedules):
+            given_world = np.stack([sc.target_world if sc.target_world is not None else np.zeros((K, 3))
+                                    for sc in schedules])
+            if len(schedules) == 1:
+                given_world = np.broadcast_to(given_world, (n, K, 3))
+        if len(schedules) == 1:
+            phases = np.broadcast_to(phases, (n, K))
+            targets_rel = np.broadcast_to(targets_rel, (n, K, 3))
+            forces = np.broadcast_to(forces, (n, K, 3))
 
         cm, s = self.cm, self.cm.sensor
         b = self._batch(n)
@@ -90,7 +113,6 @@ class EpisodeRunner:
         qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         xfrc, sens, force = b.bind("xfrc_applied"), b.bind("sensordata"), b.bind("actuator_force")
         xfrc[...] = 0.0
-        K = schedule.control_steps
         alive = np.ones(n, bool)
         survived = np.zeros(n, np.int64)
         failure = np.zeros(n, np.int8)
@@ -106,21 +128,24 @@ class EpisodeRunner:
 
         reach_world = np.zeros((n, 3))
         reach_end: list[list[float]] = [[] for _ in range(n)]
-        prev_phase = 0
+        prev_reach = np.zeros(n, bool)
         recorded = {"xpos": [], "xquat": [], "qpos": [], "phase": [], "target": [], "force": []} if record else None
         pose_sq = np.zeros(n)
 
         for k in range(K):
-            phase = int(schedule.phase[k])
+            reach = phases[:, k] == PHASE_REACH                                # (n,)
             pq = sens[:, s["pelvis_quat"]]
             cos_a, sin_a = heading(pq, pelvis_forward)
             shoulder = sens[:, s["shoulder_pos"]]
-            if phase == PHASE_REACH and prev_phase != PHASE_REACH:
-                reach_world = shoulder + _rotate_z(cos_a, sin_a, np.broadcast_to(schedule.target_rel[k], (n, 3)))
-            reach_flag = np.full(n, float(phase == PHASE_REACH))
-            x = self.inputs(qpos, qvel, sens, reach_flag, reach_world)
+            start = reach & ~prev_reach
+            if start.any():
+                new_world = shoulder + _rotate_z(cos_a, sin_a, targets_rel[:, k])
+                reach_world[start] = new_world[start]
+            if given_world is not None:
+                reach_world[:] = given_world[:, k]
+            x = self.inputs(qpos, qvel, sens, reach.astype(float), reach_world)
             ctrl[...] = targets_from_outputs(cm, net.activate(x))
-            f = schedule.force_at(k)
+            f = forces[:, k]
             xfrc[:, pelvis, :3] = f
             ids = np.flatnonzero(alive)
             if len(ids) == 0:
@@ -148,16 +173,13 @@ class EpisodeRunner:
             feet_z = np.stack([sens[:, s["left_foot_pos"]][:, 2], sens[:, s["right_foot_pos"]][:, 2]], axis=1)
             feet_sq = np.sum((feet_z - self.rest_feet_z) ** 2, axis=1)
             hand = sens[:, s["hand_pos"]]
-            if phase == PHASE_REACH:
-                hand_goal = reach_world
-            else:
-                hand_goal = sens[:, s["shoulder_pos"]] + _rotate_z(cos_a, sin_a, np.broadcast_to(self.rest_hand_rel, (n, 3)))
+            rest_goal = sens[:, s["shoulder_pos"]] + _rotate_z(cos_a, sin_a, np.broadcast_to(self.rest_hand_rel, (n, 3)))
+            hand_goal = np.where(reach[:, None], reach_world, rest_goal)
             reach_dist = np.linalg.norm(hand - hand_goal, axis=1)
             torque_sq = np.sum(force * force, axis=1)
-
-            if phase == PHASE_REACH and (k + 1 == K or schedule.phase[k + 1] != PHASE_REACH):
-                for i in np.flatnonzero(alive):
-                    reach_end[i].append(float(np.linalg.norm(hand[i] - reach_world[i])))
+            ending = reach & ((phases[:, k + 1] != PHASE_REACH) if k + 1 < K else True) & alive
+            for i in np.flatnonzero(ending):
+                reach_end[i].append(float(reach_dist[i]))
 
             live = alive.copy()
             sums["rest_pose"][live] += pose_sq[live]
@@ -185,10 +207,10 @@ class EpisodeRunner:
                 recorded["xpos"].append(np.array(b.bind("xpos")))
                 recorded["xquat"].append(np.array(b.bind("xquat")))
                 recorded["qpos"].append(qpos.copy())
-                recorded["phase"].append(phase)
-                recorded["target"].append(reach_world.copy() if phase == PHASE_REACH else hand_goal.copy())
-                recorded["force"].append(f.copy())
-            prev_phase = phase
+                recorded["phase"].append(reach.astype(np.int8))
+                recorded["target"].append(hand_goal.copy())
+                recorded["force"].append(np.array(f))
+            prev_reach = reach
 
         steps = np.maximum(survived, 1)
         errors = {key: sums[key] / steps for key in ("rest_pose", "com", "feet", "reach", "torque")}

@@ -175,6 +175,7 @@ class Schedule:
     pushes: list
     phase: np.ndarray            # (control_steps,) PHASE_REACH or PHASE_RETURN
     target_rel: np.ndarray       # (control_steps, 3) target relative to the shoulder, heading frame at rest
+    target_world: Optional[np.ndarray] = None   # (control_steps, 3): a given (moving) target, world (m)
 
     def force_at(self, k: int) -> np.ndarray:
         f = np.zeros(3)

@@ -1,0 +1,194 @@
+"""The controller file (``"format": "hierneat-controller/1"``) and the network it plays.
+
+A controller is the rig, the simulation settings, the input/output layout, and
+the modules in order — each with its task, its NEAT genome, and the inputs it
+reads. The MJCF is rebuilt from the stored RigSpec and checked against the
+stored hash, so a loaded controller runs on exactly the model it was trained
+on. One function (:func:`build_network`) turns a list of module genomes into
+the network, for training and playback alike.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+from .layout import CONTROL_INPUTS, Layout, make_layout
+from .mjcf import CompiledModel, SimSettings, build_mjcf, compile_model
+from .neat_genome import ControllerError, NeatSettings, make_neat_config
+from .neat_json import genome_from_dict, genome_to_dict, loads_strict
+from .rig import RigError, RigSpec, atomic_write_text
+from .tasks import TaskSettings
+
+CONTROLLER_FORMAT = "hierneat-controller/1"
+MAX_CONTROLLER_BYTES = 256 * 1024 * 1024
+
+
+def task_inputs(layout: Layout, task_name: str) -> list[str]:
+    """The inputs a module of this task reads: the reach control inputs only for reaching.
+
+    A module evolved without a control input never learned what it means, so it
+    must not see it later when a higher module switches it on."""
+    if task_name == "reaching":
+        return list(layout.inputs)
+    return [name for name in layout.inputs if name not in CONTROL_INPUTS]
+
+
+@dataclass
+class Module:
+    """One control module: its task, its genome, the inputs it reads, its evolution history."""
+
+    name: str
+    task: TaskSettings
+    genome: object                      # a neat genome (HierGenome)
+    inputs: list                        # input names it reads
+    neat: NeatSettings = field(default_factory=NeatSettings)
+    history: list = field(default_factory=list)   # per generation: best, mean, species, ...
+
+    def to_dict(self, config) -> dict:
+        return {"name": self.name, "task": self.task.to_dict(), "inputs": list(self.inputs),
+                "neat": self.neat.to_dict(), "genome": genome_to_dict(self.genome, config),
+                "history": self.history}
+
+
+@dataclass
+class Controller:
+    spec: RigSpec
+    sim: SimSettings
+    layout: Layout
+    modules: list
+    seed: int
+    baseline: bool = False
+    mjcf_sha256: str = ""
+    training: dict = field(default_factory=dict)     # the settings training ran with
+
+    # ------------------------------------------------------------ network
+    def neat_config(self, neat_settings: Optional[NeatSettings] = None):
+        return make_neat_config(self.layout.n_inputs, self.layout.n_outputs, neat_settings or NeatSettings())
+
+    def module_names(self) -> list[str]:
+        return [m.name for m in self.modules]
+
+    def enabled_flags(self, enabled: Optional[Sequence[str]]) -> list[bool]:
+        """Per module, on or off, from a list of module names (None: all on)."""
+        if enabled is None:
+            return [True] * len(self.modules)
+        names = self.module_names()
+        unknown = [e for e in enabled if e not in names]
+        if unknown:
+            raise ControllerError(f"unknown module(s) {unknown}; this controller has {names}")
+        return [n in enabled for n in names]
+
+    # ------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        config = self.neat_config()
+        return {
+            "format": CONTROLLER_FORMAT,
+            "layout": self.layout.to_dict(),
+            "sim": self.sim.to_dict(),
+            "rig": self.spec.to_dict(),
+            "mjcf_sha256": self.mjcf_sha256,
+            "seed": self.seed,
+            "baseline": self.baseline,
+            "training": self.training,
+            "modules": [m.to_dict(config) for m in self.modules],
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
+
+    def save(self, path: str) -> None:
+        atomic_write_text(path, self.to_json())
+
+    @classmethod
+    def load(cls, path: str) -> "Controller":
+        try:
+            size = os.path.getsize(path)
+        except OSError as exc:
+            raise ControllerError(f"cannot read controller {path!r}: {exc.strerror}") from None
+        if size > MAX_CONTROLLER_BYTES:
+            raise ControllerError(f"controller {path!r} is larger than {MAX_CONTROLLER_BYTES} bytes")
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+        try:
+            return cls.from_json(text)
+        except ControllerError as exc:
+            raise ControllerError(f"{path}: {exc}") from None
+
+    @classmethod
+    def from_json(cls, text: str) -> "Controller":
+        return cls.from_dict(loads_strict(text, max_chars=MAX_CONTROLLER_BYTES))
+
+    @classmethod
+    def from_dict(cls, d) -> "Controller":
+        if not isinstance(d, dict):
+            raise ControllerError("controller must be a JSON object")
+        if d.get("format") != CONTROLLER_FORMAT:
+            raise ControllerError(f"unsupported controller format {d.get('format')!r}; "
+                                  f"this version reads {CONTROLLER_FORMAT!r}")
+        for key in ("layout", "sim", "rig", "modules", "seed"):
+            if key not in d:
+                raise ControllerError(f"controller is missing {key!r}")
+        try:
+            spec = RigSpec.from_dict(d["rig"])
+        except RigError as exc:
+            raise ControllerError(f"controller rig: {exc}") from None
+        try:
+            sim = SimSettings.from_dict(d["sim"])
+        except (TypeError, ValueError) as exc:
+            raise ControllerError(f"controller sim settings: {exc}") from None
+        layout = make_layout(spec.dof_names)
+        lay = d["layout"]
+        if not isinstance(lay, dict) or list(lay.get("inputs", [])) != list(layout.inputs) \
+                or list(lay.get("outputs", [])) != list(layout.outputs):
+            raise ControllerError("controller layout does not match this version's layout for its rig "
+                                  "(inputs/outputs differ in names or order)")
+        seed = d["seed"]
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise ControllerError(f"controller seed must be an integer, got {seed!r}")
+        mods_raw = d["modules"]
+        if not isinstance(mods_raw, list):
+            raise ControllerError("controller modules must be a list")
+        modules = []
+        for i, m in enumerate(mods_raw):
+            if not isinstance(m, dict):
+                raise ControllerError(f"module {i} must be an object")
+            name = m.get("name")
+            where = f"module {i} ({name!r})"
+            try:
+                task = TaskSettings.from_dict(m["task"])
+                neat_settings = NeatSettings.from_dict(m.get("neat", {}))
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ControllerError(f"{where}: bad task or NEAT settings: {exc}") from None
+            inputs = m.get("inputs")
+            if not isinstance(inputs, list) or any(x not in layout.inputs for x in inputs):
+                raise ControllerError(f"{where}: inputs must be names from the layout")
+            config = make_neat_config(layout.n_inputs, layout.n_outputs, neat_settings)
+            try:
+                genome = genome_from_dict(m.get("genome"), config)
+            except ControllerError as exc:
+                raise ControllerError(f"{where}: {exc}") from None
+            modules.append(Module(name=str(name), task=task, genome=genome, inputs=inputs, neat=neat_settings,
+                                  history=list(m.get("history", []))))
+        if not modules:
+            raise ControllerError("controller has no modules")
+        ctl = cls(spec=spec, sim=sim, layout=layout, modules=modules, seed=seed,
+                  baseline=bool(d.get("baseline", False)), mjcf_sha256=str(d.get("mjcf_sha256", "")),
+                  training=dict(d.get("training", {})))
+        return ctl
+
+    def compiled_model(self) -> CompiledModel:
+        """The MuJoCo model, rebuilt from the rig and checked against the stored hash."""
+        xml = build_mjcf(self.spec, self.sim)
+        digest = mjcf_hash(xml)
+        if self.mjcf_sha256 and digest != self.mjcf_sha256:
+            raise ControllerError("the MJCF rebuilt from the controller's rig differs from the one it was "
+                                  "trained on (different blender_hierneat or MuJoCo version?)")
+        return compile_model(self.spec, self.sim, xml=xml)
+
+
+def mjcf_hash(xml: str) -> str:
+    return hashlib.sha256(xml.encode()).hexdigest()

@@ -1,0 +1,87 @@
+"""Job events: one JSON object a line, the one stream the panel, the CLI progress bar and the plots read.
+
+Types: start, generation (module, generation, best, mean, species, evaluations,
+seconds, elapsed), checkpoint (path), module_done (module, best), done
+(controller), error (message), cancelled.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from typing import IO, Iterator, Optional
+
+EVENT_TYPES = ("start", "generation", "checkpoint", "module_done", "done", "error", "cancelled", "evaluate")
+
+
+class EventLog:
+    """Appends events to a JSON-lines file (flushed per line) and optionally draws a progress bar."""
+
+    def __init__(self, path: Optional[str] = None, progress: Optional[bool] = None, stream: IO = sys.stderr):
+        self.path = path
+        self.fh = open(path, "a", encoding="utf-8") if path else None
+        self.stream = stream
+        self.progress = stream.isatty() if progress is None else progress
+        self.t0 = time.monotonic()
+        self.total_generations: dict[str, int] = {}
+
+    def emit(self, type_: str, **fields) -> dict:
+        if type_ not in EVENT_TYPES:
+            raise ValueError(f"unknown event type {type_!r}")
+        ev = {"type": type_, "time": round(time.time(), 3), "elapsed": round(time.monotonic() - self.t0, 3), **fields}
+        line = json.dumps(ev, allow_nan=False, default=float)
+        if self.fh:
+            self.fh.write(line + "\n")
+            self.fh.flush()
+            os.fsync(self.fh.fileno())
+        self._show(ev)
+        return ev
+
+    def _show(self, ev: dict) -> None:
+        if ev["type"] == "generation":
+            total = ev.get("generations") or 0
+            done = ev["generation"] + 1
+            frac = done / total if total else 0.0
+            bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+            text = (f"\r{ev['module']:>9} [{bar}] gen {done}/{total} best {ev['best']:.2f} "
+                    f"mean {ev['mean']:.2f} species {ev['species']} {ev['elapsed']:.0f}s")
+            if self.progress:
+                self.stream.write(text)
+                self.stream.flush()
+        elif ev["type"] in ("module_done", "done", "error", "cancelled", "checkpoint") and self.progress:
+            self.stream.write("\n" if ev["type"] == "module_done" else "")
+            self.stream.flush()
+        if ev["type"] == "error":
+            self.stream.write(f"error: {ev.get('message')}\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.fh:
+            self.fh.close()
+            self.fh = None
+
+
+def read_events(path: str, offset: int = 0) -> tuple[list[dict], int]:
+    """Events from byte ``offset`` on, and the offset after the last complete line
+    (a half-written last line is left for the next call)."""
+    events = []
+    with open(path, "rb") as fh:
+        fh.seek(offset)
+        data = fh.read()
+    end = data.rfind(b"\n")
+    if end < 0:
+        return [], offset
+    for raw in data[: end + 1].splitlines():
+        if raw.strip():
+            try:
+                events.append(json.loads(raw))
+            except json.JSONDecodeError:
+                continue
+    return events, offset + end + 1
+
+
+def iter_events(path: str) -> Iterator[dict]:
+    events, _ = read_events(path)
+    yield from events

@@ -1,0 +1,150 @@
+"""Playback and evaluation of a saved controller, with chosen modules on.
+
+Both run the training code path (:class:`EpisodeRunner`, the same network
+builder), so what you see is what evolution scored.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .controller import Controller, task_inputs
+from .evaluate import FAIL_FELL, FAIL_NAMES, EpisodeRunner
+from .neat_net import compile_networks
+from .tasks import PushSettings, ReachSettings, default_task, make_schedule
+from .trajectory import trajectory_from_states
+from .train import masked
+
+
+class ZeroNet:
+    """No controller: every output 0, so the PD targets are the rest pose."""
+
+    def __init__(self, n_outputs: int):
+        self.n_outputs = n_outputs
+
+    def activate(self, x: np.ndarray) -> np.ndarray:
+        return np.zeros((len(x), self.n_outputs))
+
+
+def controller_network(ctl: Controller, enabled: Optional[Sequence[str]] = None, copies: int = 1):
+    """The controller's network with the named modules on (None: all), ``copies`` times in a batch."""
+    flags = ctl.enabled_flags(enabled)
+    index = {name: -(i + 1) for i, name in enumerate(ctl.layout.inputs)}
+    genomes = [masked(m.genome, {index[n] for n in task_inputs(ctl.layout, m.task.name)}) for m in ctl.modules]
+    return compile_networks([genomes] * copies, ctl.layout.n_inputs, ctl.layout.n_outputs,
+                            module_enabled=flags)
+
+
+def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = None, trials: int = 20,
+                        seed: int = 12345, standing_seconds: float = 10.0, reach_cycles: int = 3,
+                        workers: int = 0, include_pd_baseline: bool = True) -> dict:
+    """Behaviour figures over ``trials`` episodes per task, from seeds not used in training.
+
+    posing_rms_rad: RMS over the posing DoFs of (angle - target) at the end of a posing episode (median).
+    standing_survival: fraction of standing episodes (``standing_seconds``, pushes of the standing task,
+      at least the default 50-150 N for 0.1-0.2 s every 2 s) without a fall.
+    reach_error_m: median hand-target distance at the end of the reach phases, over ``reach_cycles``
+      reach-and-return cycles per trial; reach_falls: trials that fell.
+    """
+    cm = ctl.compiled_model()
+    runner = EpisodeRunner(cm, ctl.layout, nthread=workers)
+    hz = ctl.sim.control_hz
+    net = controller_network(ctl, enabled, copies=trials)
+    out: dict = {"trials": trials, "seed": seed, "modules": list(enabled) if enabled is not None else ctl.module_names()}
+    seeds = [seed + 1000 * i for i in range(trials)]
+
+    def task_of(name):
+        for m in ctl.modules:
+            if m.task.name == name:
+                return m.task
+        return default_task(name)
+
+    posing = task_of("posing")
+    res = runner.run(net, trials, posing, [make_schedule(posing, hz, s) for s in seeds], terminate=False)
+    out["posing_rms_rad"] = round(float(np.median(res.pose_rms_end)), 5)
+
+    standing = task_of("standing")
+    if standing.pushes is None:
+        standing = replace(standing, pushes=PushSettings())
+    sched = [make_schedule(standing, hz, s + 1, seconds=standing_seconds) for s in seeds]
+    res = runner.run(net, trials, standing, sched)
+    out["standing_survival"] = round(float(np.mean(res.failure == 0)), 4)
+    out["standing_failures"] = {FAIL_NAMES[int(k)]: int(np.sum(res.failure == k)) for k in np.unique(res.failure) if k}
+    if include_pd_baseline:
+        zero = ZeroNet(ctl.layout.n_outputs)
+        res0 = runner.run(zero, trials, standing, sched)
+        out["pd_only_standing_survival"] = round(float(np.mean(res0.failure == 0)), 4)
+
+    reaching = task_of("reaching")
+    r = reaching.reach or ReachSettings()
+    seconds = r.first_phase_seconds + reach_cycles * (r.reach_seconds + r.return_seconds)
+    reaching = replace(reaching, reach=r)
+    sched = [make_schedule(reaching, hz, s + 2, seconds=seconds) for s in seeds]
+    res = runner.run(net, trials, reaching, sched)
+    ends = [e for per in res.reach_end_errors for e in per]
+    out["reach_error_m"] = round(float(np.median(ends)), 4) if ends else None
+    out["reach_cycles_completed"] = int(len(ends))
+    out["reach_falls"] = int(np.sum(res.failure != 0))
+    out["falls"] = int(np.sum(res.failure == FAIL_FELL))
+    return out
+
+
+def play(ctl: Controller, *, enabled: Optional[Sequence[str]] = None, seconds: float = 10.0, fps: float = 30.0,
+         pushes: bool = False, reach: bool = False, seed: int = 0, target_world: Optional[np.ndarray] = None,
+         push_settings: Optional[PushSettings] = None, workers: int = 1):
+    """Play the controller; returns (Trajectory at ``fps``, the episode result).
+
+    pushes: random pushes (the standing task's, or ``push_settings``); reach: run the reach FSM
+    (targets sampled from ``seed``, or ``target_world`` (K, 3) per control step: a moving target).
+    """
+    cm = ctl.compiled_model()
+    runner = EpisodeRunner(cm, ctl.layout, nthread=workers)
+    hz = ctl.sim.control_hz
+    base = next((m.task for m in ctl.modules if m.task.name == "reaching"), None) or default_task("reaching")
+    task = replace(base, pushes=(push_settings or PushSettings()) if pushes else None,
+                   reach=(base.reach or ReachSettings()) if reach else None)
+    sched = make_schedule(task, hz, seed, seconds=seconds)
+    if target_world is not None:
+        tw = np.asarray(target_world, float)
+        if tw.shape != (sched.control_steps, 3):
+            raise ValueError(f"target_world must be ({sched.control_steps}, 3), got {tw.shape}")
+        sched.target_world = tw
+    net = controller_network(ctl, enabled, copies=1)
+    res = runner.run(net, 1, task, sched, record=True, terminate=False)
+    rec = res.record
+    xpos = rec["xpos"][:, 0, 1:1 + len(ctl.spec.bodies)]
+    xquat = rec["xquat"][:, 0, 1:1 + len(ctl.spec.bodies)]
+    xpos, xquat = resample(xpos, xquat, hz, fps)
+    events = []
+    for ev in sched.to_events(hz):
+        frame = int(round(ev.pop("time") * fps))
+        if 0 <= frame < len(xpos):
+            events.append({"frame": frame, **ev})
+    traj = trajectory_from_states(ctl.spec, xpos, xquat, fps, events)
+    return traj, res
+
+
+def resample(xpos: np.ndarray, xquat: np.ndarray, src_hz: float, fps: float):
+    """Body poses sampled at the control rate -> at ``fps`` (linear / normalised-lerp), (F, nbody, 3|4).
+
+    Sample k of the control-rate series is the state after control step k, time (k + 1) / src_hz;
+    frame f is at time f / fps (frame 0 = the rest pose's first control step)."""
+    K = len(xpos)
+    duration = K / src_hz
+    frames = max(1, int(math.floor(duration * fps + 1e-9)))
+    t_src = np.arange(K) / src_hz
+    t = np.arange(frames) / fps
+    i0 = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, K - 1)
+    i1 = np.clip(i0 + 1, 0, K - 1)
+    w = np.where(i1 > i0, (t - t_src[i0]) * src_hz, 0.0)[:, None, None]
+    pos = xpos[i0] * (1 - w) + xpos[i1] * w
+    q0, q1 = xquat[i0], xquat[i1].copy()
+    flip = np.sum(q0 * q1, axis=2, keepdims=True) < 0
+    q1 = np.where(flip, -q1, q1)
+    q = q0 * (1 - w) + q1 * w
+    q /= np.linalg.norm(q, axis=2, keepdims=True)
+    return pos, q

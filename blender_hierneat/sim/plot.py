@@ -1,0 +1,75 @@
+"""Fitness against generation and against wall time, from job event files (the paper's Figure 2).
+
+Each run's ``generation`` events give the best fitness of the module being
+evolved; it is drawn as a fraction of that task's perfect fitness, against
+generations and seconds counted from the start of the run, so a hierarchical
+run (posing, then standing, then reaching) and a baseline run (the final task
+from scratch) share axes. Module boundaries are marked.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+from .events import iter_events
+
+
+def series(path: str) -> dict:
+    """Per run: label, and lists generation, seconds, best_frac, mean_frac, module; boundaries."""
+    out = {"gen": [], "sec": [], "best": [], "mean": [], "module": [], "boundaries": [], "label": None}
+    n = 0
+    last_module = None
+    for ev in iter_events(path):
+        if ev["type"] == "start":
+            out["label"] = "baseline" if ev.get("baseline") else "hierarchical"
+        if ev["type"] != "generation":
+            continue
+        if last_module is not None and ev["module"] != last_module:
+            out["boundaries"].append((n, ev["elapsed"], ev["module"]))
+        last_module = ev["module"]
+        fmax = ev.get("fitness_max") or 1.0
+        out["gen"].append(n)
+        out["sec"].append(ev["elapsed"])
+        out["best"].append(ev["best"] / fmax)
+        out["mean"].append(ev["mean"] / fmax)
+        out["module"].append(ev["module"])
+        n += 1
+    out["label"] = out["label"] or os.path.basename(path)
+    return out
+
+
+def plot_runs(event_files: Sequence[str], out_png: str, title: str = "Evolutionary progress") -> str:
+    """Write a PNG with two panels (fitness vs generation, vs wall time); returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    colors = {"hierarchical": "#1f77b4", "baseline": "#d62728"}
+    for path in event_files:
+        s = series(path)
+        if not s["gen"]:
+            raise ValueError(f"{path}: no generation events")
+        c = colors.get(s["label"], None)
+        for ax, x, b in ((axes[0], s["gen"], 0), (axes[1], s["sec"], 1)):
+            ax.plot(x, s["best"], color=c, label=f"{s['label']} best")
+            ax.plot(x, s["mean"], color=c, alpha=0.35, linestyle="--", label=f"{s['label']} mean")
+            for bd in s["boundaries"]:
+                ax.axvline(bd[b], color=c, alpha=0.3, linewidth=0.8)
+                ax.text(bd[b], 1.01, bd[2], color=c, fontsize=7, rotation=90, va="bottom")
+    axes[0].set_xlabel("generation (all modules)")
+    axes[1].set_xlabel("wall time (s)")
+    axes[0].set_ylabel("best fitness / perfect fitness of the module's task")
+    axes[0].set_ylim(0, 1.1)
+    axes[0].legend(fontsize=8, loc="lower right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    folder = os.path.dirname(os.path.abspath(out_png))
+    os.makedirs(folder, exist_ok=True)
+    tmp = os.path.join(folder, f".{os.path.basename(out_png)}.{os.getpid()}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, out_png)
+    return out_png

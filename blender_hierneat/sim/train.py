@@ -1,0 +1,334 @@
+"""Evolve a controller: module by module (the developmental hierarchy), or one network (baseline).
+
+Hierarchical: for each module in order, a fresh NEAT population evolves a
+network whose outputs are summed with those of the earlier modules, which
+stay active and frozen. Baseline: the last module's task evolved from
+scratch in a single network, for the paper's comparison (Figure 2).
+
+Every generation's episodes come from a seed derived from (seed, module,
+generation), and MuJoCo's batch is bit-identical at any thread count, so the
+same seed and settings give the same controller with 1 or N workers and after
+a resume. A JSON checkpoint is written atomically after every generation.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from types import SimpleNamespace
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .controller import Controller, Module, mjcf_hash, task_inputs
+from .evaluate import FAIL_NAMES, EpisodeRunner
+from .events import EventLog
+from .layout import make_layout
+from .mjcf import SimSettings, build_mjcf, compile_model
+from .neat_evolution import Evolution
+from .neat_genome import ControllerError, NeatSettings, make_neat_config
+from .neat_json import genome_from_dict, genome_to_dict, loads_strict
+from .neat_net import compile_networks
+from .rig import RigSpec, atomic_write_text
+from .tasks import TASKS, TaskSettings, default_task, fitness_max, make_schedule
+
+CHECKPOINT_FORMAT = "hierneat-checkpoint/1"
+MAX_SEED = 2 ** 31 - 1
+
+
+class Cancelled(Exception):
+    """Training was asked to stop (SIGTERM, Ctrl-C, cancel file, or the parent went away)."""
+
+
+@dataclass
+class TrainSettings:
+    """Everything a run depends on. Same settings + same seed -> same controller."""
+
+    modules: list = field(default_factory=lambda: ["posing", "standing", "reaching"])
+    baseline: bool = False
+    seed: int = 1
+    population: int = 150
+    generations: dict = field(default_factory=lambda: {"posing": 15, "standing": 25, "reaching": 40})
+    episodes: int = 1                 # episodes per individual per generation (averaged)
+    final_candidates: int = 8         # top genomes re-evaluated at the end of a module
+    final_episodes: int = 6           # held-out episodes for that choice
+    neat: dict = field(default_factory=dict)        # NeatSettings overrides
+    tasks: dict = field(default_factory=dict)       # task name -> TaskSettings dict (overrides defaults)
+
+    def validate(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not (0 <= self.seed <= MAX_SEED):
+            raise ValueError(f"seed must be an integer in 0..{MAX_SEED}, got {self.seed!r}")
+        if not self.modules:
+            raise ValueError("no modules to train")
+        for m in self.modules:
+            if m not in TASKS:
+                raise ValueError(f"unknown module {m!r}; modules are {', '.join(TASKS)}")
+        if len(set(self.modules)) != len(self.modules):
+            raise ValueError("a module is listed twice")
+        if not (isinstance(self.population, int) and self.population >= 4):
+            raise ValueError(f"population must be an integer >= 4, got {self.population!r}")
+        for m in self.modules:
+            g = self.generations.get(m)
+            if not (isinstance(g, int) and g >= 1):
+                raise ValueError(f"generations for {m} must be an integer >= 1, got {g!r}")
+        if self.episodes < 1 or self.final_episodes < 1 or self.final_candidates < 1:
+            raise ValueError("episodes, final_episodes and final_candidates must be >= 1")
+
+    def task(self, name: str) -> TaskSettings:
+        if name in self.tasks:
+            return TaskSettings.from_dict(self.tasks[name])
+        return default_task(name)
+
+    def neat_settings(self) -> NeatSettings:
+        d = dict(self.neat)
+        d["pop_size"] = self.population
+        return NeatSettings.from_dict({**NeatSettings().to_dict(), **d})
+
+    def stages(self) -> list[tuple[str, int]]:
+        """(module name, generations) in training order."""
+        if self.baseline:
+            final = self.modules[-1]
+            return [(f"baseline_{final}", sum(self.generations[m] for m in self.modules))]
+        return [(m, self.generations[m]) for m in self.modules]
+
+    def stage_task(self, stage: str) -> TaskSettings:
+        return self.task(stage[len("baseline_"):] if stage.startswith("baseline_") else stage)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainSettings":
+        s = cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+        s.validate()
+        return s
+
+
+def derive_seed(*parts) -> int:
+    """A 31-bit seed from the run seed and names/numbers (stable across platforms)."""
+    h = hashlib.sha256(json.dumps([str(p) for p in parts]).encode()).digest()
+    return int.from_bytes(h[:4], "little") & MAX_SEED
+
+
+def masked(genome, allowed: set):
+    """A read-only view of a genome without connections from inputs it may not read."""
+    conns = {k: c for k, c in genome.connections.items() if k[0] >= 0 or k[0] in allowed}
+    return SimpleNamespace(key=genome.key, nodes=genome.nodes, connections=conns)
+
+
+class Trainer:
+    """Runs a TrainSettings on a rig, emitting events and checkpoints."""
+
+    def __init__(self, spec: RigSpec, settings: TrainSettings, *, workers: int = 0,
+                 events: Optional[EventLog] = None, checkpoint_dir: Optional[str] = None,
+                 sim: Optional[SimSettings] = None):
+        settings.validate()
+        self.spec = spec
+        self.settings = settings
+        self.sim = sim or SimSettings()
+        self.xml = build_mjcf(spec, self.sim)
+        self.cm = compile_model(spec, self.sim, xml=self.xml)
+        self.layout = make_layout(spec.dof_names)
+        self.runner = EpisodeRunner(self.cm, self.layout, nthread=workers)
+        self.events = events or EventLog(progress=False)
+        self.checkpoint_dir = checkpoint_dir
+        self.neat_settings = settings.neat_settings()
+        self.frozen: list[Module] = []
+        self.cancel_requested = threading.Event()
+        self.stage_index = 0
+        self.evolution: Optional[Evolution] = None
+        self.history: list[dict] = []
+        self.final_pool: list = []          # the last evaluated generation's best genomes
+        self.input_index = {name: -(i + 1) for i, name in enumerate(self.layout.inputs)}
+
+    # ------------------------------------------------------------ networks
+    def _allowed(self, task_name: str) -> set:
+        return {self.input_index[n] for n in task_inputs(self.layout, task_name)}
+
+    def network(self, modules: Sequence[tuple], enabled: Optional[Sequence[bool]] = None, extra=None):
+        """The network of frozen modules (Module list) plus, per individual, one evolving genome."""
+        frozen = [masked(m.genome, self._allowed(m.task.name)) for m in modules]
+        if extra is None:
+            return compile_networks([frozen], self.layout.n_inputs, self.layout.n_outputs,
+                                    module_enabled=enabled)
+        genomes, task_name = extra
+        allowed = self._allowed(task_name)
+        individuals = [frozen + [masked(g, allowed)] for g in genomes]
+        return compile_networks(individuals, self.layout.n_inputs, self.layout.n_outputs)
+
+    # ------------------------------------------------------------ evaluation
+    def evaluate_genomes(self, genomes: list, task: TaskSettings, seeds: Sequence[int]) -> np.ndarray:
+        """Mean fitness over one episode per seed, for each genome (with the frozen modules)."""
+        net = self.network(self.frozen, extra=(genomes, task.name))
+        total = np.zeros(len(genomes))
+        for sd in seeds:
+            if self.cancel_requested.is_set():
+                raise Cancelled()
+            sched = make_schedule(task, self.sim.control_hz, sd)
+            res = self.runner.run(net, len(genomes), task, sched)
+            total += res.fitness
+        return total / len(seeds)
+
+    def _fitness_function(self, stage: str, task: TaskSettings):
+        def fitness(genome_items, config):
+            gen = self.evolution.generation
+            seeds = [derive_seed(self.settings.seed, stage, gen, e) for e in range(self.settings.episodes)]
+            genomes = [g for _, g in genome_items]
+            f = self.evaluate_genomes(genomes, task, seeds)
+            for g, v in zip(genomes, f):
+                g.fitness = float(v) if np.isfinite(v) else 0.0
+            ranked = sorted(genomes, key=lambda g: (-g.fitness, g.key))
+            self.final_pool = [copy.deepcopy(g) for g in ranked[: self.settings.final_candidates]]
+        return fitness
+
+    # ------------------------------------------------------------ run
+    def run(self) -> Controller:
+        s = self.settings
+        stages = s.stages()
+        if self.evolution is None and self.stage_index == 0:
+            self.events.emit("start", modules=[m for m, _ in stages], baseline=s.baseline, seed=s.seed,
+                             population=s.population, rig=self.spec.name)
+        while self.stage_index < len(stages):
+            stage, generations = stages[self.stage_index]
+            task = s.stage_task(stage)
+            fmax = fitness_max(task)
+            if self.evolution is None:
+                config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings)
+                self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
+            fit = self._fitness_function(stage, task)
+            while self.evolution.generation < generations:
+                if self.cancel_requested.is_set():
+                    raise Cancelled()
+                t0 = time.monotonic()
+                gen = self.evolution.generation
+                stats = self.evolution.run_generation(fit)
+                row = {"module": stage, "generation": gen, "best": round(stats["best_fitness"], 6),
+                       "mean": round(stats["mean_fitness"], 6), "species": stats["species"],
+                       "best_hidden": len(self.final_pool[0].nodes) - self.layout.n_outputs,
+                       "best_connections": sum(1 for c in self.final_pool[0].connections.values() if c.enabled)}
+                self.history.append(row)
+                self.events.emit("generation", generations=generations, fitness_max=fmax,
+                                 evaluations=s.population * s.episodes,
+                                 seconds=round(time.monotonic() - t0, 3), **row)
+                self.save_checkpoint()
+            best = self.choose_final(stage, task)
+            self.frozen.append(best)
+            self.events.emit("module_done", module=stage, best=best.history[-1]["best"] if best.history else None,
+                             validation=best.history and best.history[-1].get("validation"))
+            self.stage_index += 1
+            self.evolution = None
+            self.history = []
+            self.final_pool = []
+            self.save_checkpoint()
+        return self.controller()
+
+    def choose_final(self, stage: str, task: TaskSettings) -> Module:
+        """Re-evaluate the top genomes of the last generation on held-out episodes; keep the best."""
+        s = self.settings
+        best_ever = self.evolution.best_genome
+        cands = list(self.final_pool)
+        if best_ever is not None and all(c.key != best_ever.key for c in cands):
+            cands.append(best_ever)
+        seeds = [derive_seed(s.seed, stage, "final", e) for e in range(s.final_episodes)]
+        scores = self.evaluate_genomes(cands, task, seeds)
+        i = int(np.argmax(scores))
+        history = list(self.history)
+        if history:
+            history[-1] = {**history[-1], "validation": float(scores[i])}
+        return Module(name=stage, task=task, genome=cands[i], inputs=task_inputs(self.layout, task.name),
+                      neat=self.neat_settings, history=history)
+
+    def controller(self, partial: bool = False) -> Controller:
+        """The controller of the frozen modules (plus, if partial, the current best genome)."""
+        modules = list(self.frozen)
+        if partial and self.evolution is not None and self.evolution.best_genome is not None:
+            stage, _ = self.settings.stages()[self.stage_index]
+            task = self.settings.stage_task(stage)
+            modules.append(Module(name=stage, task=task, genome=self.evolution.best_genome,
+                                  inputs=task_inputs(self.layout, task.name), neat=self.neat_settings,
+                                  history=list(self.history)))
+        return Controller(spec=self.spec, sim=self.sim, layout=self.layout, modules=modules, seed=self.settings.seed,
+                          baseline=self.settings.baseline, mjcf_sha256=mjcf_hash(self.xml),
+                          training=self.settings.to_dict())
+
+    # ------------------------------------------------------------ checkpoints
+    def checkpoint_dict(self) -> dict:
+        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings)
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "settings": self.settings.to_dict(),
+            "sim": self.sim.to_dict(),
+            "rig_sha256": self.spec.content_hash(),
+            "stage_index": self.stage_index,
+            "frozen": [m.to_dict(config) for m in self.frozen],
+            "history": self.history,
+            "evolution": self.evolution.to_dict() if self.evolution is not None else None,
+            "final_pool": [genome_to_dict(g, config) for g in self.final_pool],
+        }
+
+    def save_checkpoint(self) -> Optional[str]:
+        if not self.checkpoint_dir:
+            return None
+        path = os.path.join(self.checkpoint_dir, "checkpoint.json")
+        atomic_write_text(path, json.dumps(self.checkpoint_dict(), allow_nan=False) + "\n")
+        self.events.emit("checkpoint", path=path, module=self.settings.stages()[min(self.stage_index,
+                         len(self.settings.stages()) - 1)][0])
+        return path
+
+    @classmethod
+    def resume(cls, spec: RigSpec, checkpoint_dir: str, **kw) -> "Trainer":
+        path = os.path.join(checkpoint_dir, "checkpoint.json")
+        try:
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
+        except OSError as exc:
+            raise ControllerError(f"cannot read checkpoint {path!r}: {exc.strerror}") from None
+        d = loads_strict(text)
+        if not isinstance(d, dict) or d.get("format") != CHECKPOINT_FORMAT:
+            raise ControllerError(f"{path}: not a {CHECKPOINT_FORMAT} file")
+        if d.get("rig_sha256") != spec.content_hash():
+            raise ControllerError(f"{path}: the checkpoint was made with a different rig")
+        settings = TrainSettings.from_dict(d["settings"])
+        t = cls(spec, settings, checkpoint_dir=checkpoint_dir, sim=SimSettings.from_dict(d["sim"]), **kw)
+        config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, t.neat_settings)
+        for m in d["frozen"]:
+            task = TaskSettings.from_dict(m["task"])
+            t.frozen.append(Module(name=m["name"], task=task, genome=genome_from_dict(m["genome"], config),
+                                   inputs=m["inputs"], neat=t.neat_settings, history=m.get("history", [])))
+        t.stage_index = int(d["stage_index"])
+        t.history = list(d.get("history", []))
+        if d.get("evolution") is not None:
+            config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, t.neat_settings)
+            t.evolution = Evolution.from_dict(d["evolution"], config)
+        t.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
+        return t
+
+
+def install_stop_handlers(trainer: Trainer, watch_stdin: bool = False) -> None:
+    """SIGTERM / SIGINT (and stdin closing, if watched) ask the trainer to stop cleanly."""
+
+    def stop(signum, frame):
+        trainer.cancel_requested.set()
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    if watch_stdin:
+        def watch():
+            try:
+                while sys.stdin.read(4096):
+                    pass
+            except (OSError, ValueError):
+                pass
+            trainer.cancel_requested.set()
+            # the parent is gone: give the trainer a few seconds to checkpoint, then go
+            time.sleep(30)
+            os._exit(3)
+
+        threading.Thread(target=watch, daemon=True).start()

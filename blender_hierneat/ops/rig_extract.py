@@ -182,6 +182,8 @@ def extract_rigspec(context: bpy.types.Context, arm_obj: Optional[bpy.types.Obje
     if arm_obj.type != "ARMATURE":
         raise RigError(f"{arm_obj.name!r} is not an armature")
     options = options or ImportOptions()
+    if context.mode != "OBJECT" and bpy.ops.object.mode_set.poll():
+        bpy.ops.object.mode_set(mode="OBJECT")   # edit-mode changes reach the bones only in object mode
     data, warnings = armature_data(context, arm_obj, options)
     spec, more = rigspec_from_armature(data, options)
     return spec, warnings + more

@@ -25,6 +25,8 @@ Rules (documented for users in the panel's tooltips):
   (``use_ik_limit_x``, ``ik_min_x``, ``ik_max_x``), else the defaults of
   :data:`DEFAULT_RANGES` (knees and elbows one-sided when the flexion direction
   is clear from the bone's roll and the character's facing; else symmetric).
+- A body's visual mesh with more than ``max_mesh_vertices`` vertices is left
+  out of the RigSpec (warning); its collider still uses every vertex.
 - Body names are the bone names sanitised (namespaces like ``mixamorig:``
   dropped, other characters replaced by ``_``); names that collide after that
   are made unique with ``_2``, ``_3``... and a warning. ``Body.bone`` keeps the
@@ -194,6 +196,7 @@ class ImportOptions:
     total_mass: float = 70.0
     roles: dict[str, str] = field(default_factory=dict)   # role -> bone name; missing/empty: guessed
     fallback_radius: float = 0.25
+    max_mesh_vertices: int = 5000   # a body's visual mesh above this is left out (its collider stays)
 
 
 # ------------------------------------------------------------------ roles
@@ -405,6 +408,10 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
             warnings.append(f"bone {n!r}: its vertices have a zero-size bounding box; using a capsule along "
                             f"the bone (radius {options.fallback_radius:g} x length)")
             verts, faces = np.zeros((0, 3)), None
+        if faces is not None and options.visual_meshes and len(verts) > options.max_mesh_vertices:
+            warnings.append(f"bone {n!r}: its piece of mesh has {len(verts)} vertices (more than "
+                            f"{options.max_mesh_vertices}); the RigSpec keeps its collider but no visual mesh")
+            faces = None
         part = classes[n].part
         is_root = body_parent[n] is None
         if rb.meta is not None:
@@ -436,8 +443,8 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
     spec = build_rigspec(inputs, roles, name=rig_name, total_mass=total, hand_site=hand_site, notes=notes,
                          fallback_radius=options.fallback_radius)
     for body, n in zip(spec.bodies, kept):
-        body.bone = n
-    return spec.validate(), warnings
+        body.bone = n      # build_rigspec validated the spec; the source bone names are non-empty strings
+    return spec, warnings
 
 
 def _resolve_roles(bones: list[RawBone], kept: list[str], body_of_bone: dict[str, Optional[str]],

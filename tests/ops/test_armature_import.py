@@ -195,3 +195,13 @@ def test_orthonormal_bone_frame_handles_scale_and_rejects_mirrors():
     assert not uniform and np.allclose(r.T @ r, np.eye(3))
     with pytest.raises(RigError, match="mirrored"):
         orthonormal_bone_frame(np.diag([-1.0, 1.0, 1.0]) @ rot)
+
+
+def test_big_visual_meshes_are_left_out_but_colliders_use_every_vertex():
+    d = data_with(raw_bones())
+    small, _ = rigspec_from_armature(d)
+    big, warnings = rigspec_from_armature(d, ImportOptions(max_mesh_vertices=10))
+    assert all(b.mesh is None for b in big.bodies)
+    assert any("more than 10" in w for w in warnings)
+    for a, b in zip(small.bodies, big.bodies):
+        assert a.colliders == b.colliders

@@ -238,3 +238,14 @@ def test_add_humanoid_with_a_bad_file_changes_nothing(tmp_path):
     with pytest.raises(RuntimeError, match="not found"):
         bpy.ops.hierneat.add_humanoid(filepath=str(tmp_path / "missing.json"))
     assert len(bpy.data.objects) == 0
+
+
+def test_export_from_edit_mode_sees_the_edits(tmp_path):
+    arm = make_armature()
+    skin_mesh(arm)
+    activate(arm)
+    bpy.ops.object.mode_set(mode="EDIT")
+    arm.data.edit_bones["head"].tail = (0.0, 0.0, 1.9)
+    spec = _export_json(tmp_path)
+    assert bpy.context.mode == "OBJECT"
+    assert abs(spec.body("head").length - 0.5) < 1e-5

@@ -122,7 +122,7 @@ def test_build_is_deterministic():
 
 def test_layout_inputs_do_not_change_when_the_character_turns(cm):
     layout = make_layout(cm.spec.dof_names)
-    assert layout.n_inputs == 1 + 2 * 31 + 12 + 4 + 4
+    assert layout.n_inputs == 1 + 2 * 31 + 12 + 4 + 7
     assert layout.n_outputs == 31
     assert len(set(layout.inputs)) == layout.n_inputs
     ib = InputBuilder(cm, layout)

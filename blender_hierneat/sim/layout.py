@@ -14,6 +14,8 @@ Inputs (all float64, roughly unit scale):
   reach                     1 while the reaching FSM is in its "reach" phase, else 0
   target:x|y|z              reach target minus the right shoulder, heading frame (m),
                             0 outside the reach phase
+  hand_error:x|y|z          reach target minus the right hand, heading frame (m),
+                            0 outside the reach phase
 Outputs: one per DoF, ``target:<dof>``: the raw network sum, an offset from the
 rest angle; the PD target is ``clip(rest + output, range)``.
 
@@ -34,7 +36,7 @@ ANGVEL_SCALE = 0.2
 COM_VEL_SCALE = 0.5
 FOOT_HEIGHT_SCALE = 5.0
 CONTACT_NEWTONS = 5.0
-CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z")
+CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z", "hand_error:x", "hand_error:y", "hand_error:z")
 
 
 @dataclass(frozen=True)
@@ -147,8 +149,11 @@ class InputBuilder:
         out[:, k + 15] = right > CONTACT_NEWTONS
         reach = np.asarray(reach, float)
         out[:, k + 16] = reach
-        rel = to_heading(c, sn, np.asarray(target, float) - sensordata[:, s["shoulder_pos"]])
+        target = np.asarray(target, float)
+        rel = to_heading(c, sn, target - sensordata[:, s["shoulder_pos"]])
         out[:, k + 17:k + 20] = rel * reach[:, None]
+        err = to_heading(c, sn, target - sensordata[:, s["hand_pos"]])
+        out[:, k + 20:k + 23] = err * reach[:, None]
         return out
 
 

@@ -80,10 +80,15 @@ class TaskSettings:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TaskSettings":
+        if not isinstance(d, dict):
+            raise ValueError("task settings must be an object")
+        _known(d, cls, "task")
         d = dict(d)
         if d.get("pushes") is not None:
+            _known(d["pushes"], PushSettings, "pushes")
             d["pushes"] = PushSettings(**d["pushes"])
         if d.get("reach") is not None:
+            _known(d["reach"], ReachSettings, "reach")
             r = dict(d["reach"])
             r["azimuth_deg"] = tuple(r["azimuth_deg"])
             r["elevation_deg"] = tuple(r["elevation_deg"])
@@ -104,6 +109,14 @@ class TaskSettings:
                 raise ValueError(f"task {self.name}: weight of {k} must be >= 0")
             if not (self.scales.get(k, 0) > 0):
                 raise ValueError(f"task {self.name}: objective {k} needs a positive scale")
+
+
+def _known(d, cls, what: str) -> None:
+    if not isinstance(d, dict):
+        raise ValueError(f"{what} settings must be an object")
+    extra = sorted(set(d) - set(cls.__dataclass_fields__))
+    if extra:
+        raise ValueError(f"unknown {what} setting(s): {', '.join(extra)}")
 
 
 # The posing target: arms lowered towards the body, elbows and neck a little bent.

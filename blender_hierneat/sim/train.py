@@ -106,7 +106,12 @@ class TrainSettings:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainSettings":
-        s = cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
+        if not isinstance(d, dict):
+            raise ValueError("train settings must be an object")
+        extra = sorted(set(d) - set(cls.__dataclass_fields__))
+        if extra:
+            raise ValueError(f"unknown train setting(s): {', '.join(extra)}")
+        s = cls(**d)
         s.validate()
         return s
 

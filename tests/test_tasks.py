@@ -1,0 +1,101 @@
+"""Objectives, fitness (eq. 6), pushes and the reach FSM on hand-computed cases."""
+
+import math
+
+import numpy as np
+import pytest
+
+from blender_hierneat.sim.tasks import (PHASE_REACH, PHASE_RETURN, PushSettings, ReachSettings, TaskSettings,
+                                        default_task, fitness_fw, fitness_max, fsm_phase, make_schedule,
+                                        sample_reach_target)
+
+
+def test_fitness_eq6_by_hand():
+    task = TaskSettings(name="standing", seconds=1.0, weights={"com": 2.0, "feet": 1.0},
+                        scales={"com": 0.5, "feet": 1.0})
+    errors = {"com": np.array([0.0, 0.5, 1.0]), "feet": np.array([0.0, 1.0, 3.0])}
+    f = fitness_fw(errors, task, survived_steps=[10, 10, 5], total_steps=10)
+    # f = 100 * dt/T * (1 + 2/(1 + com/0.5)) * (1 + 1/(1 + feet))
+    expected = [100 * 1.0 * 3.0 * 2.0, 100 * 1.0 * 2.0 * 1.5, 100 * 0.5 * (1 + 2 / 3) * 1.25]
+    np.testing.assert_allclose(f, expected, rtol=1e-12)
+    assert fitness_max(task) == pytest.approx(600.0)
+
+
+def test_fitness_nonfinite_errors_are_failures():
+    task = default_task("posing")
+    errors = {"rest_pose": np.array([np.nan, np.inf, 0.0]), "rest_pose_end": np.array([0.0, 0.0, np.nan])}
+    f = fitness_fw(errors, task, [150, 150, 150], 150)
+    assert np.all(np.isfinite(f))
+    # an infinite error gives its factor 1 (no bonus), never a NaN fitness
+    assert f[1] == pytest.approx(100 * 1 * (1 + 2.0))
+    assert f[0] == pytest.approx(100 * 1 * (1 + 2.0))
+
+
+def test_each_task_adds_to_its_predecessor():
+    posing, standing, reaching = (default_task(n) for n in ("posing", "standing", "reaching"))
+    assert set(posing.weights) == {"rest_pose", "rest_pose_end"}
+    assert set(standing.weights) == set(posing.weights) | {"com", "feet"}
+    assert set(reaching.weights) == set(standing.weights) | {"reach", "torque"}
+    assert standing.pushes is not None and posing.pushes is None
+    assert reaching.reach is not None
+    # the posing target is not the starting (rest) pose
+    assert any(abs(v) > 0.1 for v in posing.target_pose.values())
+
+
+def test_fsm_alternates_reach_and_return():
+    r = ReachSettings(reach_seconds=1.0, return_seconds=0.5, first_phase_seconds=0.2)
+    hz = 10
+    phases = [fsm_phase(k, hz, r) for k in range(40)]
+    assert phases[:2] == [PHASE_RETURN] * 2
+    assert phases[2:12] == [PHASE_REACH] * 10
+    assert phases[12:17] == [PHASE_RETURN] * 5
+    assert phases[17:27] == [PHASE_REACH] * 10
+
+
+def test_schedule_is_seeded_and_targets_are_reachable():
+    task = default_task("reaching")
+    a = make_schedule(task, 50, seed=7, seconds=12.5)
+    b = make_schedule(task, 50, seed=7, seconds=12.5)
+    c = make_schedule(task, 50, seed=8, seconds=12.5)
+    np.testing.assert_array_equal(a.phase, b.phase)
+    np.testing.assert_array_equal(a.target_rel, b.target_rel)
+    assert not np.array_equal(a.target_rel, c.target_rel)
+    starts = [k for k in range(1, len(a.phase)) if a.phase[k] == PHASE_REACH and a.phase[k - 1] != PHASE_REACH]
+    assert len(starts) == 3
+    rng = np.random.default_rng(0)
+    r = task.reach
+    for _ in range(200):
+        t = sample_reach_target(rng, r)
+        assert r.distance_min - 1e-9 <= np.linalg.norm(t) <= r.distance_max + 1e-9
+        assert t[1] < 0  # in front of the character (it faces -y)
+
+
+def test_pushes_every_interval_within_ranges():
+    task = default_task("standing")
+    p = task.pushes
+    s = make_schedule(task, 50, seed=3, seconds=10.0)
+    starts = [q.start_step for q in s.pushes]
+    assert starts == [50, 150, 250, 350, 450]
+    for q in s.pushes:
+        mag = math.hypot(q.force[0], q.force[1])
+        assert p.force_min <= mag <= p.force_max and q.force[2] == 0.0
+        assert round(p.duration_min * 50) <= q.steps <= round(p.duration_max * 50)
+    k = s.pushes[0].start_step
+    assert np.allclose(s.force_at(k), s.pushes[0].force)
+    assert np.allclose(s.force_at(k - 1), 0.0)
+
+
+def test_task_settings_round_trip_and_validation():
+    t = default_task("reaching")
+    again = TaskSettings.from_dict(t.to_dict())
+    assert again == t
+    bad = t.to_dict()
+    bad["weights"]["wobble"] = 1.0
+    with pytest.raises(ValueError, match="unknown objective 'wobble'"):
+        TaskSettings.from_dict(bad)
+    with pytest.raises(ValueError, match="unknown task"):
+        TaskSettings.from_dict({**t.to_dict(), "name": "dancing"})
+    with pytest.raises(ValueError, match="unknown pushes setting.*nonsense"):
+        TaskSettings.from_dict({**default_task("standing").to_dict(), "pushes": {"force_min": 1.0, "nonsense": 2}})
+    with pytest.raises(ValueError, match="unknown task setting.*colour"):
+        TaskSettings.from_dict({**t.to_dict(), "colour": "red"})

@@ -1,0 +1,259 @@
+"""Evolution end to end on tiny budgets: improvement, reproducibility, resume, playback, bad files, CLI."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from blender_hierneat.sim.controller import Controller
+from blender_hierneat.sim.events import EventLog, read_events
+from blender_hierneat.sim.neat_genome import ControllerError
+from blender_hierneat.sim.playback import controller_network, evaluate_controller, play
+from blender_hierneat.sim.rig import RigSpec
+from blender_hierneat.sim.tasks import make_schedule
+from blender_hierneat.sim.train import Trainer, TrainSettings
+from conftest import DEFAULT_RIG, ROOT
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return RigSpec.load(DEFAULT_RIG)
+
+
+def tiny(modules=("posing", "standing"), gens=2, **kw):
+    tasks = {"standing": {**__import__("blender_hierneat.sim.tasks", fromlist=["x"]).default_task("standing").to_dict(),
+                          "seconds": 2.0}}
+    return TrainSettings(modules=list(modules), population=12, generations={m: gens for m in modules},
+                         final_candidates=2, final_episodes=2, tasks=tasks, **kw)
+
+
+@pytest.fixture(scope="module")
+def trained(spec, tmp_path_factory):
+    d = tmp_path_factory.mktemp("run")
+    t = Trainer(spec, tiny(), workers=1, events=EventLog(str(d / "events.jsonl"), progress=False),
+                checkpoint_dir=str(d / "ck"))
+    ctl = t.run()
+    path = d / "controller.json"
+    ctl.save(str(path))
+    return t, ctl, path, d
+
+
+def test_short_run_improves_fitness(spec):
+    t = Trainer(spec, TrainSettings(modules=["posing"], population=16, generations={"posing": 5},
+                                    final_candidates=2, final_episodes=1), workers=1)
+    t.run()
+    best = [row["best"] for row in t.frozen[0].history]
+    assert best[-1] > best[0]
+    assert all(b2 >= b1 - 1e-9 for b1, b2 in zip(best, best[1:]))  # elitism, deterministic task
+
+
+def test_events_stream(trained):
+    t, ctl, path, d = trained
+    events, _ = read_events(str(d / "events.jsonl"))
+    types = [e["type"] for e in events]
+    assert types[0] == "start"
+    gens = [e for e in events if e["type"] == "generation"]
+    assert [(e["module"], e["generation"]) for e in gens] == [("posing", 0), ("posing", 1), ("standing", 0),
+                                                              ("standing", 1)]
+    for e in gens:
+        assert {"best", "mean", "species", "evaluations", "seconds", "fitness_max"} <= set(e)
+    assert [e["module"] for e in events if e["type"] == "module_done"] == ["posing", "standing"]
+
+
+def test_same_controller_with_1_and_2_workers(spec, trained):
+    _, ctl1, _, _ = trained
+    ctl2 = Trainer(spec, tiny(), workers=2).run()
+    assert ctl1.to_json() == ctl2.to_json()
+
+
+def test_resume_continues_exactly(spec, trained, tmp_path):
+    _, straight, _, _ = trained
+
+    class StopAfter(EventLog):
+        def emit(self, type_, **f):
+            ev = super().emit(type_, **f)
+            if type_ == "generation" and f["module"] == "standing" and f["generation"] == 0:
+                trainer.cancel_requested.set()
+            return ev
+
+    from blender_hierneat.sim.train import Cancelled
+
+    trainer = Trainer(spec, tiny(), workers=1, events=StopAfter(progress=False), checkpoint_dir=str(tmp_path))
+    with pytest.raises(Cancelled):
+        trainer.run()
+    resumed = Trainer.resume(spec, str(tmp_path), workers=2)
+    assert resumed.stage_index == 1 and resumed.evolution.generation == 1
+    assert resumed.run().to_json() == straight.to_json()
+
+
+def test_controller_round_trip_and_bitwise_playback(trained):
+    t, ctl, path, _ = trained
+    loaded = Controller.load(str(path))
+    assert loaded.to_json() == ctl.to_json()
+    # the final standing genome scored in training inside a batch with other genomes ...
+    task = t.settings.stage_task("standing")
+    g = ctl.modules[-1].genome
+    others = [m.genome for m in ctl.modules[:1]]  # any differently shaped genomes
+    t.frozen = ctl.modules[:-1]
+    sched = make_schedule(task, t.sim.control_hz, seed=99)
+    net = t.network(t.frozen, extra=([others[0], g, others[0]], task.name))
+    in_batch = t.runner.run(net, 3, task, sched)
+    # ... and the loaded controller, alone, on the same episode
+    from blender_hierneat.sim.evaluate import EpisodeRunner
+
+    runner = EpisodeRunner(loaded.compiled_model(), loaded.layout, nthread=1)
+    alone = runner.run(controller_network(loaded), 1, task, sched)
+    assert alone.fitness[0].tobytes() == in_batch.fitness[1].tobytes()
+    assert alone.survived[0] == in_batch.survived[1]
+
+
+def test_empty_new_module_changes_nothing(trained):
+    import copy
+
+    t, ctl, _, _ = trained
+    task = t.settings.stage_task("standing")
+    sched = make_schedule(task, t.sim.control_hz, seed=5)
+    frozen_only = t.runner.run(t.network(ctl.modules), 1, task, sched, record=True)
+    empty = copy.deepcopy(ctl.modules[0].genome)
+    empty.connections.clear()
+    for k in [k for k in empty.nodes if k >= t.layout.n_outputs]:
+        del empty.nodes[k]
+    with_empty = t.runner.run(t.network(ctl.modules, extra=([empty], "standing")), 1, task, sched, record=True)
+    assert frozen_only.record["qpos"].tobytes() == with_empty.record["qpos"].tobytes()
+    assert frozen_only.fitness.tobytes() == with_empty.fitness.tobytes()
+
+
+def test_modules_switch_off_at_playback(trained):
+    _, ctl, _, _ = trained
+    on, _ = play(ctl, seconds=2.0, fps=25, pushes=True, seed=1)
+    off, _ = play(ctl, enabled=["posing"], seconds=2.0, fps=25, pushes=True, seed=1)
+    none, _ = play(ctl, enabled=[], seconds=2.0, fps=25, pushes=True, seed=1)
+    assert on.frame_count == off.frame_count == 50
+    a = np.array(on.rotations["upper_arm_r"])
+    b = np.array(off.rotations["upper_arm_r"])
+    c = np.array(none.rotations["upper_arm_r"])
+    assert not np.allclose(a, b) and not np.allclose(b, c)
+    with pytest.raises(ControllerError, match="unknown module"):
+        play(ctl, enabled=["dancing"], seconds=1.0)
+
+
+def test_evaluate_reports_the_figures(trained):
+    _, ctl, _, _ = trained
+    out = evaluate_controller(ctl, trials=3, standing_seconds=2.0, reach_cycles=1)
+    for key in ("posing_rms_rad", "standing_survival", "reach_error_m", "falls", "pd_only_standing_survival"):
+        assert key in out
+    assert 0.0 <= out["standing_survival"] <= 1.0
+
+
+def _bad(path, tmp_path, fn):
+    d = json.loads(open(path).read())
+    fn(d)
+    p = tmp_path / "bad.json"
+    p.write_text(json.dumps(d))
+    return p
+
+
+def _genome(d, i=-1):
+    return d["modules"][i]["genome"]
+
+
+BAD_CONTROLLERS = {
+    "nan weight": (lambda d: _genome(d)["connections"][0].__setitem__("weight", float("nan")), "NaN|not finite|finite"),
+    "unknown activation": (lambda d: _genome(d)["nodes"].append({**_genome(d)["nodes"][0], "key": 9999,
+                                                                   "activation": "wobble"}), "wobble"),
+    "dangling": (lambda d: _genome(d)["connections"].append({**_genome(d)["connections"][0], "in": 777777,
+                                                             "innovation": 99999}), "dangling|777777"),
+    "wrong layout": (lambda d: d["layout"]["inputs"].pop(), "layout"),
+    "wrong format": (lambda d: d.__setitem__("format", "hierneat-controller/0"), "unsupported controller format"),
+    "unknown module input": (lambda d: d["modules"][0]["inputs"].append("sixth_sense"), "inputs"),
+    "bad seed": (lambda d: d.__setitem__("seed", "one"), "seed"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CONTROLLERS))
+def test_bad_controller_files_are_rejected(trained, tmp_path, case):
+    _, _, path, _ = trained
+    fn, pattern = BAD_CONTROLLERS[case]
+    with pytest.raises(ControllerError, match=pattern):
+        Controller.load(str(_bad(path, tmp_path, fn)))
+
+
+def test_cyclic_and_truncated_and_oversized_controllers(trained, tmp_path):
+    _, ctl, path, _ = trained
+    d = json.loads(open(path).read())
+    g = _genome(d)
+    hidden = 5000
+    g["nodes"].append({**g["nodes"][0], "key": hidden, "activation": "tanh"})
+    g["connections"] += [{"in": 0, "out": hidden, "weight": 1.0, "enabled": True, "innovation": 90001},
+                         {"in": hidden, "out": 0, "weight": 1.0, "enabled": True, "innovation": 90002}]
+    p = tmp_path / "cyc.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(ControllerError):
+        Controller.load(str(p))
+    text = open(path).read()
+    p.write_text(text[: len(text) // 3])
+    with pytest.raises(ControllerError, match="truncated|invalid|JSON"):
+        Controller.load(str(p))
+    from blender_hierneat.sim import controller as cmod
+
+    old = cmod.MAX_CONTROLLER_BYTES
+    cmod.MAX_CONTROLLER_BYTES = 1000
+    try:
+        with pytest.raises(ControllerError, match="larger than"):
+            Controller.load(str(path))
+    finally:
+        cmod.MAX_CONTROLLER_BYTES = old
+
+
+def test_bad_checkpoint_is_rejected(spec, trained, tmp_path):
+    _, _, _, d = trained
+    text = open(d / "ck" / "checkpoint.json").read()
+    (tmp_path / "checkpoint.json").write_text(text[:5000])
+    with pytest.raises(ControllerError):
+        Trainer.resume(spec, str(tmp_path))
+    (tmp_path / "checkpoint.json").write_text(json.dumps({"format": "pickle-me"}))
+    with pytest.raises(ControllerError, match="not a hierneat-checkpoint/1"):
+        Trainer.resume(spec, str(tmp_path))
+
+
+def _cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "blender_hierneat.sim", *args], cwd=ROOT, capture_output=True,
+                          text=True, **kw)
+
+
+def test_cli_rejects_a_bad_seed_and_unknown_module(tmp_path):
+    r = _cli("train", "--seed", "abc", "--out", str(tmp_path / "c.json"))
+    assert r.returncode == 2 and "seed must be a whole number" in r.stderr
+    r = _cli("train", "--modules", "posing,flying", "--out", str(tmp_path / "c.json"))
+    assert r.returncode == 2 and "unknown module 'flying'" in r.stderr
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_cli_sigterm_writes_checkpoint_and_best_so_far(tmp_path):
+    out = tmp_path / "c.json"
+    events = tmp_path / "ev.jsonl"
+    p = subprocess.Popen([sys.executable, "-m", "blender_hierneat.sim", "train", "--modules", "posing",
+                          "--population", "12", "--generations", "200", "--out", str(out), "--events", str(events),
+                          "--resume", str(tmp_path / "ck"), "--quiet", "--workers", "1"], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            if events.exists() and '"generation"' in events.read_text():
+                break
+            time.sleep(0.2)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    assert Controller.load(str(out)).module_names() == ["posing"]
+    assert (tmp_path / "ck" / "checkpoint.json").exists()
+    evs, _ = read_events(str(events))
+    assert evs[-1]["type"] == "cancelled"

@@ -469,27 +469,38 @@ def hierarchy():
     return frozen, [g for _, g in evo.genomes()]
 
 
+def _empty_module(n_in, n_out):
+    cfg = make_neat_config(n_in, n_out, NeatSettings())
+    return genome_from_dict({"key": 1, "connections": [], "nodes": [
+        dict(key=k, time_constant=1.0, **OUTPUT_NODE_ATTRIBUTES) for k in range(n_out)]}, cfg)
+
+
 def test_batch_is_bitwise_equal_to_single(hierarchy):
     frozen, evolving = hierarchy
-    inds = [frozen + [g] for g in evolving]
+    dense = Evolution.create(make_neat_config(83, 31, NeatSettings(
+        pop_size=4, initial_connection="full_direct", num_hidden=2)), 4).genomes()[0][1]
+    empty = _empty_module(83, 31)
+    e = evolving
+    inds = ([frozen + [g] for g in e[:100]]                       # training batch shape
+            + [[e[b], e[b + 1], e[b + 2]] for b in range(100, 145)]  # other frozen parts
+            + [[dense, frozen[0], e[145]], [empty, empty, e[146]], [e[147], dense, empty],
+               [empty, empty, empty], [dense, dense, e[148]]])
     x = np.random.default_rng(5).normal(size=(len(inds), 83))
     net = compile_networks(inds, 83, 31)
     y = net.activate(x)
-    assert len(set(net.n_hidden)) > 1 and net.n_layers >= 2
+    assert len(inds) == 150 and len(set(net.n_hidden)) > 3 and net.n_layers >= 2
+    assert max(net.n_connections) > 10 * min(c for c in net.n_connections if c)
     for b in range(len(inds)):
         alone = compile_networks([inds[b]], 83, 31).activate(x[b:b + 1])
         assert np.array_equal(alone, y[b:b + 1]) and alone.tobytes() == y[b:b + 1].tobytes(), b
     rev = compile_networks(inds[::-1], 83, 31).activate(x[::-1])
     assert rev[::-1].tobytes() == y.tobytes()
-    assert np.all(np.isfinite(y)) and np.std(y) > 0
+    assert np.all(np.isfinite(y)) and np.std(y) > 0 and not np.any(y[-2])
 
 
 def test_empty_new_module_and_disabled_module(hierarchy):
     frozen, evolving = hierarchy
-    cfg = make_neat_config(83, 31, NeatSettings())
-    empty = genome_from_dict({"key": 1, "nodes": [dict(key=k, time_constant=1.0, **OUTPUT_NODE_ATTRIBUTES)
-                                                  for k in range(31)],
-                              "connections": []}, cfg)
+    empty = _empty_module(83, 31)
     x = np.random.default_rng(6).normal(size=(1, 83))
     alone = compile_networks([frozen], 83, 31).activate(x)
     assert compile_networks([frozen + [empty]], 83, 31).activate(x).tobytes() == alone.tobytes()
@@ -501,6 +512,17 @@ def test_empty_new_module_and_disabled_module(hierarchy):
     assert np.allclose(merged, parts, rtol=0, atol=1e-12) and not np.array_equal(merged, alone)
     only_first = compile_networks([frozen + [g]], 83, 31, module_enabled=[True, False, False])
     assert only_first.activate(x).tobytes() == compile_networks([frozen[:1]], 83, 31).activate(x).tobytes()
+
+
+def test_shared_prefix_and_joint_planning_agree(hierarchy):
+    """The cached frozen-prefix path equals planning all modules jointly, bitwise."""
+    frozen, evolving = hierarchy
+    inds = [frozen + [g] for g in evolving[:40]]
+    x = np.random.default_rng(8).normal(size=(len(inds), 83))
+    some_hidden = next(k for k in frozen[0].nodes if k >= 31)
+    split = compile_networks(inds, 83, 31).activate(x)
+    joint = compile_networks(inds, 83, 31, exposed=[[], [], [(0, some_hidden)]]).activate(x)
+    assert split.tobytes() == joint.tobytes()
 
 
 def _tiny_genome(cfg, key, nodes, conns):

@@ -18,6 +18,8 @@ numpy SIMD dispatch differs; on one machine they are stable.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .neat_genome import ControllerError
@@ -63,38 +65,47 @@ ACTIVATIONS = {
 }
 
 
+_EMPTY_I = np.zeros(0, dtype=np.intp)
+_EMPTY_F = np.zeros(0, dtype=np.float64)
+
+
 class _Layer:
     """Nodes of one depth across the batch, sorted by descending fan-in.
 
-    src/w: (C,) gather indices into the flat value buffer and weights, rank-major:
-    rank r holds the r-th incoming connection of the first counts[r] nodes.
+    records: (b, slot_or_output, [src slot arrays], [weight arrays], fan_in[, bias,
+    response, activation]); the parts of a node concatenate to its incoming list in
+    canonical order.  src/w: (C,) gather indices into the flat value buffer and
+    weights, rank-major: rank r holds the r-th incoming connection of the first
+    counts[r] nodes.
     """
     __slots__ = ("src", "w", "ranks", "n", "bias", "resp", "groups", "dst")
 
     def __init__(self, records, n_slots, dst_stride, hidden):
-        records.sort(key=lambda r: -len(r[2]))                # stable
+        records.sort(key=lambda r: -r[4])                     # stable
         self.n = len(records)
-        fan = [len(r[2]) for r in records]
-        pos, rank, src, w = [], [], [], []
-        for p, rec in enumerate(records):
-            base = rec[0] * n_slots
-            for k, (s, weight) in enumerate(rec[2]):
-                pos.append(p)
-                rank.append(k)
-                src.append(base + s)
-                w.append(weight)
-        order = np.lexsort((np.asarray(pos, dtype=np.int64), np.asarray(rank, dtype=np.int64)))
-        self.src = np.asarray(src, dtype=np.intp)[order]
-        self.w = np.asarray(w, dtype=np.float64)[order]
-        counts = np.bincount(np.asarray(rank, dtype=np.int64), minlength=max(fan, default=0))
-        offsets = np.concatenate(([0], np.cumsum(counts)[:-1])) if len(counts) else []
-        self.ranks = [(int(o), int(c)) for o, c in zip(offsets, counts)]
-        self.dst = np.asarray([r[0] * dst_stride + r[1] for r in records], dtype=np.intp)
+        fans = np.fromiter((r[4] for r in records), dtype=np.intp, count=self.n)
+        rows = np.fromiter((r[0] for r in records), dtype=np.intp, count=self.n)
+        n_max = int(fans.max()) if self.n else 0
+        if n_max:
+            src = np.concatenate([p for r in records for p in r[2]])
+            w = np.concatenate([p for r in records for p in r[3]])
+            ladder = np.arange(n_max, dtype=np.intp)
+            rank = np.concatenate([ladder[:f] for f in fans.tolist()])
+            src = src + np.repeat(rows * n_slots, fans)
+            order = np.argsort(rank, kind="stable")           # keeps node order per rank
+            self.src, self.w = src[order], w[order]
+            counts = np.bincount(rank, minlength=n_max)
+            offsets = np.concatenate(([0], np.cumsum(counts)[:-1]))
+            self.ranks = [(int(o), int(c)) for o, c in zip(offsets, counts)]
+        else:
+            self.src, self.w, self.ranks = _EMPTY_I, _EMPTY_F, []
+        self.dst = rows * dst_stride + np.fromiter((r[1] for r in records), dtype=np.intp,
+                                                   count=self.n)
         if hidden:
-            self.bias = np.asarray([r[3] for r in records], dtype=np.float64)
-            resp = np.asarray([r[4] for r in records], dtype=np.float64)
+            self.bias = np.fromiter((r[5] for r in records), dtype=np.float64, count=self.n)
+            resp = np.fromiter((r[6] for r in records), dtype=np.float64, count=self.n)
             self.resp = None if np.all(resp == 1.0) else resp      # 1.0 * s == s exactly
-            acts = [r[5] for r in records]
+            acts = [r[7] for r in records]
             names = sorted(set(acts))
             if len(names) == 1:
                 self.groups = [(ACTIVATIONS[names[0]], None)]
@@ -162,14 +173,16 @@ class BatchedNet:
         return out.reshape(self.n_individuals, self.n_outputs)
 
 
-def _extract(genome, m, n_module_inputs, n_outputs, where):
+def _extract(genome, n_module_inputs, n_outputs, where):
     """Enabled connections sorted by key and hidden-node attributes of one module."""
     conns = []
-    for (i, o), cg in sorted(genome.connections.items()):
+    for key in sorted(genome.connections):
+        cg = genome.connections[key]
         if not cg.enabled:
             continue
+        i, o = key
         w = float(cg.weight)
-        if not np.isfinite(w):
+        if not math.isfinite(w):
             raise ControllerError(f"{where} connection {i}->{o}: weight {w!r} is not finite")
         if o < 0:
             raise ControllerError(f"{where} connection {i}->{o}: connection into input pin")
@@ -193,10 +206,23 @@ def _extract(genome, m, n_module_inputs, n_outputs, where):
         if ng.activation not in ACTIVATIONS:
             raise ControllerError(f"{where} node {k}: unknown activation {ng.activation!r}")
         bias, resp = float(ng.bias), float(ng.response)
-        if not (np.isfinite(bias) and np.isfinite(resp)):
+        if not (math.isfinite(bias) and math.isfinite(resp)):
             raise ControllerError(f"{where} node {k}: bias/response not finite")
         hidden[k] = (bias, resp, ng.activation)
     return conns, hidden
+
+
+class _Plan:
+    """Merged, pruned, slotted network of some modules of one individual.
+
+    hidden: [(depth, slot, src slots, weights, bias, response, activation)];
+    out: {output: (src slots, weights)}; slots of hidden nodes start at slot_base.
+    """
+    __slots__ = ("hidden", "out", "n_hidden", "n_connections")
+
+    def __init__(self, hidden, out, n_hidden, n_connections):
+        self.hidden, self.out = hidden, out
+        self.n_hidden, self.n_connections = n_hidden, n_connections
 
 
 def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
@@ -229,41 +255,37 @@ def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
                 raise ValueError(f"compile_networks: module {m} exposes a node of module {sm}, "
                                  f"which is not an earlier module")
     zero = n_inputs                              # slot of the constant 0
-    cache = {}
+    parts, prefixes = {}, {}
 
     def module_part(genome, m):
-        """Cached [(dst, src, w)] and hidden attrs of module m; ids are module-local."""
-        hit = cache.get((id(genome), m))
-        if hit is not None:
-            return hit
-        conns, hidden = _extract(genome, m, n_inputs + len(exposed[m]), n_outputs,
-                                 f"module {m} genome {genome.key}")
-        edges = []
-        for i, o, w in conns:
-            if i < 0:
-                j = -i - 1
-                if j < n_inputs:
-                    src = j
+        """Cached [(dst, src, w)] and hidden attrs of module m (ids (module, key))."""
+        hit = parts.get((id(genome), m))
+        if hit is None:
+            conns, hidden = _extract(genome, n_inputs + len(exposed[m]), n_outputs,
+                                     f"module {m} genome {genome.key}")
+            edges = []
+            for i, o, w in conns:
+                if i < 0:
+                    j = -i - 1
+                    if j < n_inputs:
+                        src = j
+                    else:
+                        sm, skey = exposed[m][j - n_inputs]
+                        src = (sm, skey) if enabled[sm] else zero
                 else:
-                    sm, skey = exposed[m][j - n_inputs]
-                    src = (sm, skey) if enabled[sm] else zero
-            else:
-                src = (m, i)
-            edges.append((o if o < n_outputs else (m, o), src, w))
-        hit = cache[(id(genome), m)] = (edges, {(m, k): v for k, v in hidden.items()}, genome)
+                    src = (m, i)
+                edges.append((o if o < n_outputs else (m, o), src, w))
+            hit = parts[(id(genome), m)] = (
+                edges, {(m, k): v for k, v in hidden.items()}, genome)  # genome: keeps id alive
         return hit
 
-    per_layer, out_records, n_hidden, n_conns, slot_tables = {}, [], [], [], []
-    for b, ind in enumerate(individuals):
+    def plan(pairs, slot_base, b):
         incoming, attrs = {}, {}
-        for m, genome in enumerate(ind):
-            if not enabled[m]:
-                continue
+        for m, genome in pairs:
             edges, hidden, _ = module_part(genome, m)
             attrs.update(hidden)
             for dst, src, w in edges:
                 incoming.setdefault(dst, []).append((src, w))
-        # keep what an output depends on
         need, stack = set(), [o for o in range(n_outputs) if o in incoming]
         while stack:
             for src, _ in incoming.get(stack.pop(), ()):
@@ -275,21 +297,44 @@ def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
                     stack.append(src)
         depth = _depths(need, incoming, b)
         order = sorted(need, key=lambda h: (depth[h], h))
-        slot = {h: n_inputs + 1 + i for i, h in enumerate(order)}
-        n_hidden.append(len(order))
-        count = 0
-        for h in order:
-            fan = [(slot[s] if isinstance(s, tuple) else s, w) for s, w in incoming.get(h, ())]
-            count += len(fan)
-            per_layer.setdefault(depth[h], []).append((b, slot[h], fan) + attrs[h])
+        slot = {h: slot_base + i for i, h in enumerate(order)}
+
+        def arrays(fan):
+            return (np.array([slot[s] if isinstance(s, tuple) else s for s, _ in fan], dtype=np.intp),
+                    np.array([w for _, w in fan], dtype=np.float64))
+
+        hidden = [(depth[h], slot[h]) + arrays(incoming.get(h, ())) + attrs[h] for h in order]
+        out = {o: arrays(incoming[o]) for o in range(n_outputs) if o in incoming}
+        n_conns = sum(len(r[2]) for r in hidden) + sum(len(v[0]) for v in out.values())
+        return _Plan(hidden, out, len(order), n_conns)
+
+    # Frozen prefix shared by many individuals: plan it once, unless the last module
+    # reads exposed prefix nodes (then pruning/depths depend on it: plan jointly).
+    split = n_mod >= 2 and not exposed[-1]
+    per_layer, out_records, n_hidden, n_conns = {}, [], [], []
+    base = n_inputs + 1
+    for b, ind in enumerate(individuals):
+        pairs = [(m, g) for m, g in enumerate(ind) if enabled[m]]
+        if split:
+            key = tuple(id(g) for g in ind[:-1])
+            pre = prefixes.get(key)
+            if pre is None:
+                pre = prefixes[key] = plan(pairs[:-1] if enabled[-1] else pairs, base, b)
+            plans = [pre, plan(pairs[-1:], base + pre.n_hidden, b)] if enabled[-1] else [pre]
+        else:
+            plans = [plan(pairs, base, b)]
+        for p in plans:
+            for depth, slot, src, w, bias, resp, act in p.hidden:
+                per_layer.setdefault(depth, []).append(
+                    (b, slot, (src,), (w,), len(src), bias, resp, act))
         for o in range(n_outputs):
-            if o in incoming:
-                fan = [(slot[s] if isinstance(s, tuple) else s, w) for s, w in incoming[o]]
-                count += len(fan)
-                out_records.append((b, o, fan))
-        n_conns.append(count)
-        slot_tables.append(slot)
-    n_slots = n_inputs + 1 + max(n_hidden, default=0)
+            fan = [p.out[o] for p in plans if o in p.out]
+            if fan:
+                out_records.append((b, o, [f[0] for f in fan], [f[1] for f in fan],
+                                    sum(len(f[0]) for f in fan)))
+        n_hidden.append(sum(p.n_hidden for p in plans))
+        n_conns.append(sum(p.n_connections for p in plans))
+    n_slots = base + max(n_hidden, default=0)
     layers = [_Layer(per_layer[d], n_slots, n_slots, True) for d in sorted(per_layer)]
     out_layer = _Layer(out_records, n_slots, n_outputs, False)
     return BatchedNet(len(individuals), n_inputs, n_outputs, n_slots, layers, out_layer,

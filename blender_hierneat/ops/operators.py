@@ -43,13 +43,25 @@ def _warn(op: bpy.types.Operator, warnings: list[str]) -> None:
         op.report({"WARNING"}, w)
 
 
-def build_mjcf_or_none():
-    """``sim.mjcf.build_mjcf`` if this version has it, else None."""
+def resolve_path(path: str, what: str) -> str:
+    """An absolute path from a Blender path (``//`` = next to the .blend); RigError if it cannot be."""
+    if not path:
+        raise RigError(f"no {what} given")
+    if path.startswith("//") and not bpy.data.filepath:
+        raise RigError(f"the {what} {path!r} is relative to the .blend file, which is not saved yet; "
+                       f"save it first or choose an absolute path")
+    return os.path.abspath(bpy.path.abspath(path))
+
+
+def build_mjcf_text(spec: RigSpec) -> str:
+    """``sim.mjcf.build_mjcf``; a missing MuJoCo becomes a clear error."""
     try:
         from ..sim.mjcf import build_mjcf
-    except ImportError:
-        return None
-    return build_mjcf
+
+        return build_mjcf(spec)
+    except ImportError as exc:
+        raise RigError(f"cannot build the MuJoCo model: {exc} (the extension bundles mujoco-core; "
+                       f"reinstall it, or export a .json RigSpec)") from None
 
 
 class HIERNEAT_OT_add_humanoid(bpy.types.Operator):
@@ -64,8 +76,8 @@ class HIERNEAT_OT_add_humanoid(bpy.types.Operator):
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def go() -> set[str]:
-            name = self.filepath or context.scene.hierneat.rig.rig_file or DEFAULT_RIG
-            path = find_rig(bpy.path.abspath(name))
+            name = self.filepath or context.scene.hierneat.rig.rig_file
+            path = find_rig(resolve_path(name, "rig file") if name else DEFAULT_RIG)
             spec = RigSpec.load(path)
             obj = build_armature(context, spec)
             rig = context.scene.hierneat.rig
@@ -111,9 +123,7 @@ class HIERNEAT_OT_export_mjcf(bpy.types.Operator, ExportHelper):
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def go() -> set[str]:
-            path = bpy.path.abspath(self.filepath or context.scene.hierneat.rig.mjcf_path)
-            if not path:
-                raise RigError("no file path given")
+            path = resolve_path(self.filepath or context.scene.hierneat.rig.mjcf_path, "MJCF file path")
             spec, warnings = extract_rigspec(context, find_armature(context),
                                              import_options(context.scene.hierneat.rig))
             _warn(self, warnings)
@@ -121,10 +131,7 @@ class HIERNEAT_OT_export_mjcf(bpy.types.Operator, ExportHelper):
                 spec.save(path)
                 what = "RigSpec"
             else:
-                build_mjcf = build_mjcf_or_none()
-                if build_mjcf is None:
-                    raise RigError("this version has no MJCF builder (sim.mjcf); export a .json RigSpec instead")
-                atomic_write_text(path, build_mjcf(spec))
+                atomic_write_text(path, build_mjcf_text(spec))
                 what = "MJCF"
             self.report({"INFO"}, f"wrote {what} {path}: {len(spec.bodies)} bodies, {len(spec.dofs)} DoFs")
             return {"FINISHED"}
@@ -144,10 +151,8 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def go() -> set[str]:
-            name = self.filepath or context.scene.hierneat.playback.trajectory_path
-            if not name:
-                raise TrajectoryError("no trajectory file given")
-            traj = Trajectory.load(bpy.path.abspath(name))
+            traj = Trajectory.load(resolve_path(self.filepath or context.scene.hierneat.playback.trajectory_path,
+                                                "trajectory file"))
             arm = find_armature(context)
             action = bake_mod.bake_trajectory(arm, traj, scene=context.scene)
             scene = context.scene
@@ -178,7 +183,7 @@ class HIERNEAT_OT_export_animation(bpy.types.Operator, ExportHelper):
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def go() -> set[str]:
-            path = self.filepath or context.scene.hierneat.playback.export_path
+            path = resolve_path(self.filepath or context.scene.hierneat.playback.export_path, "export file path")
             written = export_mod.export_animation(context, find_armature(context), path, self.format)
             self.report({"INFO"}, f"wrote {written} ({os.path.getsize(written)} bytes)")
             return {"FINISHED"}

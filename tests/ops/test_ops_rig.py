@@ -249,3 +249,12 @@ def test_export_from_edit_mode_sees_the_edits(tmp_path):
     spec = _export_json(tmp_path)
     assert bpy.context.mode == "OBJECT"
     assert abs(spec.body("head").length - 0.5) < 1e-5
+
+
+def test_relative_path_in_an_unsaved_file_is_a_clear_error():
+    arm = make_armature()
+    skin_mesh(arm)
+    activate(arm)
+    assert bpy.context.scene.hierneat.rig.mjcf_path == "//character.xml"    # the panel's default
+    with pytest.raises(RuntimeError, match="relative to the .blend file, which is not saved yet"):
+        bpy.ops.hierneat.export_mjcf()

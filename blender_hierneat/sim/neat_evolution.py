@@ -263,8 +263,10 @@ class Evolution:
         except (TypeError, ValueError, KeyError, OverflowError) as e:
             raise ControllerError(f"evolution state: invalid rng state ({e})") from None
 
+        if not isinstance(d["population"], list):
+            raise ControllerError("evolution state: population must be a list of genomes")
         population = {}
-        for gd in d["population"] if isinstance(d["population"], list) else [None]:
+        for gd in d["population"]:
             g = genome_from_dict(gd, config)
             if g.key in population:
                 raise ControllerError(f"evolution state: duplicate genome {g.key}")

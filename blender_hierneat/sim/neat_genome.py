@@ -2,18 +2,21 @@
 
 No bpy. Plain Python + neat. See DESIGN.md section 5.
 
-Key points:
 - `make_neat_config` builds a `neat.Config` from a `NeatSettings` dataclass (no file).
 - `HierGenomeConfig` fixes neat 2.0.0's pickling quirk: its `__getstate__` consumed a
   node id, so pickling/deepcopying a config (ParallelEvaluator, checkpoints) changed
   the ids of later nodes.  Ours peeks and restores the counter.
-- `FastGenome` is a drop-in `DefaultGenome` with an exact but fast crossover (stock
-  does a quadratic cycle check per inherited gene).
+- `FastGenome` / `FastConnectionGene`: drop-in DefaultGenome / DefaultConnectionGene
+  giving identical results (same genes, values and random draws) ~18x faster on
+  full 60x37 genomes: no quadratic cycle check in crossover, inlined mutation and
+  distance.
 - `HierGenome` also pins the output nodes (shared by all modules, immutable by
   evolution) to bias 0, response 1, identity, sum after every creation, crossover
   and mutation; random draws are unchanged, only the stored values are reset.
   The network compiler (neat_net) additionally ignores output-node attributes: a
   network output is always the raw sum of its incoming weighted values.
+- `HierReproduction` (JSON-able state, GC paused) and `HierStagnation` (too many
+  species retire the least fit instead of neat's "Configuration conflict" crash).
 """
 from __future__ import annotations
 
@@ -407,7 +410,8 @@ class FastGenome(DefaultGenome):
     fitter parent, so its gene graph is always a subgraph of that parent's; if the
     parent's gene graph is acyclic no check can fail and we skip them.  Otherwise an
     incremental DFS reachability check gives the stock answer.  Connection genes are
-    FastConnectionGene; `distance` is stock arithmetic in stock order, inlined.
+    FastConnectionGene; `mutate` and `distance` are stock arithmetic and random draws
+    in stock order, inlined.
     """
 
     @classmethod

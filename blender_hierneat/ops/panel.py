@@ -23,6 +23,13 @@ def _armature(context: bpy.types.Context):
     return None
 
 
+def _browser_path(path: str) -> str:
+    """Where a file browser should start: the path made absolute, or empty for a '//' path in an unsaved file."""
+    if path.startswith("//") and not bpy.data.filepath:
+        return ""
+    return bpy.path.abspath(path)
+
+
 def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     rig = context.scene.hierneat.rig
     col = layout.column(align=True)
@@ -46,7 +53,7 @@ def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     col = layout.column(align=True)
     col.prop(rig, "mjcf_path", text="")
     op = col.operator("hierneat.export_mjcf", icon="EXPORT")
-    op.filepath = bpy.path.abspath(rig.mjcf_path)
+    op.filepath = _browser_path(rig.mjcf_path)
     if arm is None:
         layout.label(text="Select an armature to export", icon="INFO")
 
@@ -63,7 +70,7 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
     col.prop(pb, "export_format", text="")
     col.prop(pb, "export_path", text="")
     op = col.operator("hierneat.export_animation", icon="EXPORT")
-    op.filepath = bpy.path.abspath(pb.export_path)
+    op.filepath = _browser_path(pb.export_path)
     op.format = pb.export_format
 
 

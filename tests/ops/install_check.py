@@ -50,3 +50,6 @@ result["after_disable"] = hasattr(bpy.types.Scene, "hierneat") or hasattr(bpy.op
     and bpy.types.Operator.bl_rna_get_subclass_py("HIERNEAT_OT_add_humanoid") is not None
 print("RESULT " + json.dumps(result))
 sys.stdout.flush()
+# bpy 4.2 as a module can crash while the interpreter tears down after an extension was
+# enabled; everything has been checked and printed, so leave without the teardown.
+os._exit(0)

@@ -95,8 +95,10 @@ def classify_bone(name: str) -> BoneClass:
     side, stem = split_side(name)
     low = stem.lower()
     m = _RIGIFY_SPINE_RE.match(low)
-    if m and side is None:
-        # Rigify's human spine: spine (hips), .001-.003 (spine, chest), .004-.005 (neck), .006 (head)
+    rigify = m is not None and (m.group(1) is not None or _PREFIX_RE.match(name.rsplit(":", 1)[-1]) is not None)
+    if rigify and side is None:
+        # Rigify's human spine: (DEF-)spine (hips), .001-.003 (spine, chest), .004-.005 (neck), .006 (head).
+        # A plain "spine" without Rigify's prefix or numbering is a spine bone (Mixamo, most rigs).
         n = int(m.group(1)) if m.group(1) else 0
         part = "pelvis" if n == 0 else "spine" if n <= 3 else "neck" if n <= 5 else "head"
         return BoneClass(part, None)

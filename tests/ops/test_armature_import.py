@@ -74,10 +74,14 @@ def test_every_bone_with_geometry_becomes_a_body():
     assert [d.axis for d in spec.body("shin.L").dofs] == [(1.0, 0.0, 0.0)]
     assert len(spec.body("forearm.R").dofs) == 1 and len(spec.body("toe.R").dofs) == 1
     assert len(spec.body("thigh.L").dofs) == 3 and spec.body("hips").dofs == []
-    assert spec.body("shin.L").dofs[0].kp == 800.0 or spec.body("shin.L").dofs[0].kp > 0
+    from blender_hierneat.sim.rig_build import GAIN_TABLE
+
+    assert spec.body("shin.L").dofs[0].kp == GAIN_TABLE["knee"]
+    assert spec.body("thigh.L").dofs[0].kp == GAIN_TABLE["hip"]
+    assert spec.body("spine").dofs[0].kp == GAIN_TABLE["spine"]
     # knee flexes backwards: with this roll (bone Z forward) that is a negative angle
     assert spec.body("shin.L").dofs[0].range == (-2.4, 0.0)
-    assert spec.body("forearm.R").dofs[0].range[0] == 0.0 or spec.body("forearm.R").dofs[0].range[1] == 0.0
+    assert spec.body("forearm.R").dofs[0].range == (0.0, 2.5)          # elbows flex forwards
     assert spec.body("toe.L").dofs[0].stiffness == 30.0
 
 

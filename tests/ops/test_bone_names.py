@@ -16,7 +16,7 @@ from blender_hierneat.sim.armature_import import guess_roles
     ("mixamorig:LeftLeg", "shin", "L"), ("mixamorig:LeftFoot", "foot", "L"), ("mixamorig:LeftToeBase", "toes", "L"),
     ("mixamorig:LeftToe_End", "end", "L"),
     # Rigify deform bones
-    ("DEF-spine", "pelvis", None), ("DEF-spine.002", "spine", None), ("DEF-spine.004", "neck", None),
+    ("DEF-spine", "pelvis", None), ("spine", "spine", None), ("ORG-spine", "pelvis", None), ("DEF-spine.002", "spine", None), ("DEF-spine.004", "neck", None),
     ("DEF-spine.006", "head", None), ("DEF-thigh.L", "thigh", "L"), ("DEF-thigh.L.001", "thigh", "L"),
     ("DEF-shin.R", "shin", "R"), ("DEF-foot.R", "foot", "R"), ("DEF-toe.L", "toes", "L"),
     ("DEF-upper_arm.R", "upper_arm", "R"), ("DEF-forearm.R.001", "forearm", "R"), ("DEF-hand.R", "hand", "R"),

@@ -159,3 +159,21 @@ def test_bake_errors_are_clear_and_change_nothing(tmp_path):
         bpy.ops.hierneat.bake(filepath=str(tmp_path / "missing.json"))
     assert obj.animation_data is None or obj.animation_data.action is None
     assert len(bpy.data.actions) == 0
+
+
+def test_bake_when_the_root_body_has_a_merged_parent_bone():
+    """Unreal-style rigs: a geometry-less 'root' bone at the floor above the pelvis."""
+    from ops_helpers import BIPED
+
+    bones = {"root": (None, (0, 0, 0), (0, 0.3, 0))}
+    bones.update({k: (p or "root", h, t) for k, (p, h, t) in BIPED.items()})
+    arm = make_armature(bones, scale=0.01, rot_z=-0.4)
+    skin_mesh(arm, bones, skip=("root",))
+    activate(arm)
+    spec, _ = extract_rigspec(bpy.context, arm)
+    assert spec.bodies[0].bone == "hips" and "root" not in [b.bone for b in spec.bodies]
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 12
+    traj = random_trajectory(spec, 12, fps=scene.render.fps / scene.render.fps_base, seed=9)
+    bake_trajectory(arm, traj)
+    assert_pose_matches(arm, spec, traj, 1, [0, 6, 11])

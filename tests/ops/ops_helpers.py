@@ -146,7 +146,7 @@ def assert_same_spec(a, b, tol=1e-5):
             assert [tuple(f) for f in x.mesh.faces] == [tuple(f) for f in y.mesh.faces], x.name
 
 
-def make_armature(bones=None, *, name="Armature", scale=1.0, rot_z=0.0, location=(0.0, 0.0, 0.0)):
+def make_armature(bones=None, *, name="Armature", scale=1.0, rot_z=0.0, rot_x=0.0, location=(0.0, 0.0, 0.0)):
     """An armature object with BIPED-style bones given in WORLD metres; the object gets
     ``scale``/``rot_z``/``location`` and the bones are placed so their world frames are as given."""
     import bpy
@@ -158,7 +158,7 @@ def make_armature(bones=None, *, name="Armature", scale=1.0, rot_z=0.0, location
     obj = bpy.data.objects.new(name, arm)
     bpy.context.scene.collection.objects.link(obj)
     obj.scale = (scale, scale, scale)
-    obj.rotation_euler = (0.0, 0.0, rot_z)
+    obj.rotation_euler = (rot_x, 0.0, rot_z)
     obj.location = location
     bpy.context.view_layer.update()
     inv = np.linalg.inv(np.array(obj.matrix_world))

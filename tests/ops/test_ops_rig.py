@@ -88,9 +88,11 @@ def _biped_frames_equal(spec, tol=1e-5):
         assert abs(body.length - np.linalg.norm(np.subtract(BIPED[body.bone][2], head))) < tol
 
 
-@pytest.mark.parametrize("scale, rot_z", [(1.0, 0.0), (0.01, 0.0), (0.01, math.pi / 2), (2.5, -0.7)])
-def test_export_from_a_skinned_mesh(tmp_path, scale, rot_z):
-    arm = make_armature(scale=scale, rot_z=rot_z, location=(0.3, -0.2, 0.0))
+@pytest.mark.parametrize("scale, rot_x, rot_z", [(1.0, 0.0, 0.0), (0.01, 0.0, 0.0), (0.01, 0.0, math.pi / 2),
+                                                 (0.01, math.pi / 2, 0.0),   # as Blender imports Mixamo FBX
+                                                 (2.5, 0.3, -0.7)])
+def test_export_from_a_skinned_mesh(tmp_path, scale, rot_x, rot_z):
+    arm = make_armature(scale=scale, rot_x=rot_x, rot_z=rot_z, location=(0.3, -0.2, 0.0))
     skin_mesh(arm)
     activate(arm)
     spec = _export_json(tmp_path)

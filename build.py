@@ -54,10 +54,9 @@ class BuildError(RuntimeError):
 def blender_ext_path() -> str:
     """The path of Blender's extension CLI inside the installed bpy."""
     try:
-        import bpy  # noqa: F401 - only to locate Blender's scripts
+        import bpy  # only to locate Blender's scripts
     except ImportError:
         raise BuildError("bpy is not installed in this Python; run: pip install bpy==5.0.1") from None
-    import bpy
 
     path = os.path.join(bpy.utils.system_resource("SCRIPTS"), "addons_core", "bl_pkg", "cli", "blender_ext.py")
     if not os.path.isfile(path):

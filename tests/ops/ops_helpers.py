@@ -185,7 +185,6 @@ def skin_mesh(arm_obj, bones=None, *, skip=(), empty_groups=(), zero_weight=()):
     """One mesh skinned to ``arm_obj``: a box per bone (world space), vertex group per bone, weight 1.
     ``skip``: no box, no group; ``empty_groups``: a group but no box; ``zero_weight``: box with weight 0."""
     import bpy
-    import numpy as np
 
     bones = bones or BIPED
     verts, faces, owner = [], [], []
@@ -219,8 +218,6 @@ def skin_mesh(arm_obj, bones=None, *, skip=(), empty_groups=(), zero_weight=()):
 def parent_meshes_to_bones(arm_obj, bones=None, *, skip=()):
     """One box mesh object per bone, parented to the bone (parent type BONE), in world space."""
     import bpy
-    import numpy as np
-    from mathutils import Matrix
 
     bones = bones or BIPED
     out = []

@@ -44,7 +44,7 @@ def trained(spec, tmp_path_factory):
 
 
 def test_short_run_improves_fitness(spec):
-    t = Trainer(spec, TrainSettings(modules=["posing"], population=16, generations={"posing": 5},
+    t = Trainer(spec, TrainSettings(modules=["posing"], population=24, generations={"posing": 6},
                                     final_candidates=2, final_episodes=1), workers=1)
     t.run()
     best = [row["best"] for row in t.frozen[0].history]

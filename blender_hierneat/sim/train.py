@@ -47,6 +47,16 @@ class Cancelled(Exception):
     """Training was asked to stop (SIGTERM, Ctrl-C, cancel file, or the parent went away)."""
 
 
+# NEAT settings that suit joint-target control (measured, see README): start
+# from small weights near "hold the rest pose", sparse inputs, gentle mutation.
+TRAINING_NEAT = {
+    "weight_init_stdev": 0.1, "weight_mutate_rate": 0.03, "weight_mutate_power": 0.3, "weight_replace_rate": 0.0,
+    "bias_init_stdev": 0.1, "bias_mutate_rate": 0.1, "bias_mutate_power": 0.2,
+    "conn_add_prob": 0.1, "node_add_prob": 0.02,
+    "initial_connection": "partial_direct 0.02",
+}
+
+
 @dataclass
 class TrainSettings:
     """Everything a run depends on. Same settings + same seed -> same controller."""
@@ -59,7 +69,8 @@ class TrainSettings:
     episodes: int = 1                 # episodes per individual per generation (averaged)
     final_candidates: int = 8         # top genomes re-evaluated at the end of a module
     final_episodes: int = 6           # held-out episodes for that choice
-    neat: dict = field(default_factory=dict)        # NeatSettings overrides
+    bias_to_outputs: bool = True      # every new genome starts with bias -> each output (weight 0)
+    neat: dict = field(default_factory=lambda: dict(TRAINING_NEAT))   # NeatSettings overrides
     tasks: dict = field(default_factory=dict)       # task name -> TaskSettings dict (overrides defaults)
 
     def validate(self) -> None:
@@ -122,6 +133,22 @@ def derive_seed(*parts) -> int:
     return int.from_bytes(h[:4], "little") & MAX_SEED
 
 
+def add_bias_connections(evo: Evolution) -> None:
+    """Give every genome of a fresh population a connection from the bias input (key -1)
+    to each output, weight 0: a per-module, evolvable offset of every joint target,
+    so the network starts as "hold the rest pose" and need not first discover
+    one connection out of thousands per joint. No random numbers are drawn."""
+    gc = evo.config.genome_config
+    tracker = gc.innovation_tracker
+    for _, g in evo.genomes():
+        for o in gc.output_keys:
+            if (-1, o) not in g.connections:
+                c = gc.connection_gene_type((-1, o), innovation=tracker.get_innovation_number(-1, o, "initial_connection"))
+                c.weight = 0.0
+                c.enabled = True
+                g.connections[(-1, o)] = c
+
+
 def masked(genome, allowed: set):
     """A read-only view of a genome without connections from inputs it may not read."""
     conns = {k: c for k, c in genome.connections.items() if k[0] >= 0 or k[0] in allowed}
@@ -133,7 +160,7 @@ class Trainer:
 
     def __init__(self, spec: RigSpec, settings: TrainSettings, *, workers: int = 0,
                  events: Optional[EventLog] = None, checkpoint_dir: Optional[str] = None,
-                 sim: Optional[SimSettings] = None):
+                 sim: Optional[SimSettings] = None, evaluator=None):
         settings.validate()
         self.spec = spec
         self.settings = settings
@@ -144,6 +171,10 @@ class Trainer:
         self.runner = EpisodeRunner(self.cm, self.layout, nthread=workers)
         self.events = events or EventLog(progress=False)
         self.checkpoint_dir = checkpoint_dir
+        # None: evaluate here (lock-stepped Batch on `workers` threads). Otherwise an object
+        # with evaluate(frozen_modules, genomes, task, seeds) -> fitness per genome, which must
+        # give the same values as local_fitness (e.g. the Ray backend).
+        self.evaluator = evaluator
         self.neat_settings = settings.neat_settings()
         self.frozen: list[Module] = []
         self.cancel_requested = threading.Event()
@@ -171,15 +202,11 @@ class Trainer:
     # ------------------------------------------------------------ evaluation
     def evaluate_genomes(self, genomes: list, task: TaskSettings, seeds: Sequence[int]) -> np.ndarray:
         """Mean fitness over one episode per seed, for each genome (with the frozen modules)."""
-        net = self.network(self.frozen, extra=(genomes, task.name))
-        total = np.zeros(len(genomes))
-        for sd in seeds:
-            if self.cancel_requested.is_set():
-                raise Cancelled()
-            sched = make_schedule(task, self.sim.control_hz, sd)
-            res = self.runner.run(net, len(genomes), task, sched)
-            total += res.fitness
-        return total / len(seeds)
+        if self.cancel_requested.is_set():
+            raise Cancelled()
+        if self.evaluator is not None:
+            return np.asarray(self.evaluator.evaluate(self.frozen, genomes, task, seeds), float)
+        return local_fitness(self, self.frozen, genomes, task, seeds, cancel=self.cancel_requested)
 
     def _fitness_function(self, stage: str, task: TaskSettings):
         def fitness(genome_items, config):
@@ -207,6 +234,8 @@ class Trainer:
             if self.evolution is None:
                 config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings)
                 self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
+                if s.bias_to_outputs:
+                    add_bias_connections(self.evolution)
             fit = self._fitness_function(stage, task)
             while self.evolution.generation < generations:
                 if self.cancel_requested.is_set():
@@ -314,6 +343,24 @@ class Trainer:
             t.evolution = Evolution.from_dict(d["evolution"], config)
         t.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
         return t
+
+
+def local_fitness(owner, frozen: Sequence[Module], genomes: list, task: TaskSettings, seeds: Sequence[int],
+                  cancel: Optional[threading.Event] = None) -> np.ndarray:
+    """The evaluation every backend must reproduce: each genome with the frozen modules,
+    one lock-stepped episode per seed (``make_schedule(task, hz, seed)``), mean fitness.
+
+    ``owner`` provides ``network(frozen, extra=(genomes, task_name))``, ``runner`` and ``sim``
+    (a Trainer, or a remote worker built the same way). A genome's fitness does not depend
+    on which other genomes share its batch (bitwise), so chunks may go anywhere."""
+    net = owner.network(frozen, extra=(genomes, task.name))
+    total = np.zeros(len(genomes))
+    for sd in seeds:
+        if cancel is not None and cancel.is_set():
+            raise Cancelled()
+        sched = make_schedule(task, owner.sim.control_hz, sd)
+        total += owner.runner.run(net, len(genomes), task, sched).fitness
+    return total / len(seeds)
 
 
 def install_stop_handlers(trainer: Trainer, watch_stdin: bool = False) -> None:

@@ -62,23 +62,58 @@ def cmd_bench_raw(args) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
-    """The main job on a rig: model, rest-pose check, and (as later stages land) train, evaluate, plot."""
-    from .mjcf import SimSettings, build_mjcf
-    from .rig import atomic_write_text
-    from .mjcf import compile_model
-    from .standing_check import rest_pose_stand
+QUICK_BUDGET = {"population": 40, "generations": {"posing": 6, "standing": 6, "reaching": 6}}
 
-    os.makedirs(args.out, exist_ok=True)
+
+def cmd_demo(args) -> int:
+    """The main job on a rig: model, rest-pose check, train (hierarchical and baseline), evaluate, plot."""
+    from .controller import Controller
+    from .events import EventLog
+    from .mjcf import SimSettings, build_mjcf, compile_model
+    from .playback import evaluate_controller
+    from .plot import plot_runs
+    from .rig import atomic_write_text
+    from .standing_check import rest_pose_stand
+    from .train import Trainer, TrainSettings
+
+    out = args.out
+    os.makedirs(out, exist_ok=True)
     spec = _load_rig(args.rig)
-    xml_path = os.path.join(args.out, f"{spec.name}.xml")
+    xml_path = os.path.join(out, f"{spec.name}.xml")
     atomic_write_text(xml_path, build_mjcf(spec, SimSettings()))
     print(f"[1] model: {xml_path} ({len(spec.bodies)} bodies, {len(spec.dofs)} DoFs, {spec.total_mass:.1f} kg)")
     cm = compile_model(spec)
     stand = rest_pose_stand(cm, seconds=20.0)
-    atomic_write_text(os.path.join(args.out, "rest_pose_stand.json"), json.dumps(stand, indent=1) + "\n")
+    atomic_write_text(os.path.join(out, "rest_pose_stand.json"), json.dumps(stand, indent=1) + "\n")
     print(f"[2] rest pose held by PD alone: upright {stand['upright_s']} s of {stand['simulated_s']} s, "
           f"COM drift {stand['max_com_drift_m']} m, warnings {stand['warnings'] or 'none'}")
+
+    budget = QUICK_BUDGET if args.budget == "quick" else {}
+    paths = {}
+    for label, baseline in (("hierarchical", False), ("baseline", True)):
+        if baseline and args.no_baseline:
+            continue
+        settings = TrainSettings(seed=args.seed, baseline=baseline, **budget)
+        events_path = os.path.join(out, f"events_{label}.jsonl")
+        if os.path.exists(events_path):
+            os.unlink(events_path)
+        ctl_path = os.path.join(out, f"controller_{label}.json")
+        t0 = __import__("time").monotonic()
+        events = EventLog(events_path, progress=None)
+        ctl = Trainer(spec, settings, workers=args.workers, events=events).run()
+        ctl.save(ctl_path)
+        events.emit("done", controller=ctl_path, modules=ctl.module_names())
+        events.close()
+        paths[label] = (ctl_path, events_path)
+        print(f"\n[3] trained {label} ({', '.join(ctl.module_names())}) in "
+              f"{__import__('time').monotonic() - t0:.0f} s: {ctl_path}")
+    ctl = Controller.load(paths["hierarchical"][0])
+    figures = evaluate_controller(ctl, trials=args.trials, workers=args.workers)
+    atomic_write_text(os.path.join(out, "evaluate.json"), json.dumps(figures, indent=1) + "\n")
+    print(f"[4] evaluate ({args.trials} trials, unseen seeds): {json.dumps(figures)}")
+    png = plot_runs([p[1] for p in paths.values()], os.path.join(out, "fitness.png"),
+                    title=f"{spec.name}: hierarchical vs baseline ({args.budget} budget)")
+    print(f"[5] fitness plot: {png}")
     return 0
 
 
@@ -273,6 +308,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the main job on a rig: model -> checks (-> train -> evaluate -> plot)")
     p.add_argument("--rig")
     p.add_argument("--out", default="out", help="output folder")
+    p.add_argument("--budget", choices=("quick", "full"), default="quick",
+                   help="quick: a few minutes; full: the budget of the shipped controller")
+    p.add_argument("--seed", type=_seed_arg, default=1)
+    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--trials", type=_positive_int, default=20)
+    p.add_argument("--no-baseline", action="store_true", help="skip the baseline run")
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("bench-raw", help="MuJoCo's raw throughput on the model")

@@ -74,6 +74,10 @@ class TaskSettings:
     max_pose_rms: Optional[float] = None                 # rad, per-step RMS over J: failed
     pushes: Optional[PushSettings] = None
     reach: Optional[ReachSettings] = None
+    # Connections every new genome of this module starts with, weight 0 (so a new module
+    # starts as "change nothing"): pairs of [input name patterns, output name patterns]
+    # (fnmatch, on the layout's names). Evolution tunes and extends them.
+    seed_connections: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -135,22 +139,35 @@ DEFAULT_SCALES = {
 }
 
 
+BALANCE_INPUTS = ["up:*", "pelvis_angvel:*", "com:*", "com_vel:*"]
+LEG_AND_TRUNK_OUTPUTS = ["target:hip_*", "target:knee_*", "target:ankle_*", "target:abdomen_*", "target:chest_*"]
+REACH_INPUTS = ["reach", "target:?", "hand_error:*"]
+RIGHT_ARM_OUTPUTS = ["target:shoulder_r_*", "target:elbow_r"]
+
+
 def default_task(name: str) -> TaskSettings:
-    """The defaults for one module: posing < standing < reaching, each adding objectives."""
+    """The defaults for one module: posing < standing < reaching, each adding objectives.
+
+    Seed connections (weight 0): posing, the bias to every joint; standing, the
+    balance sensors to the legs and trunk; reaching, the reach inputs to the right arm."""
     if name == "posing":
         return TaskSettings(name="posing", seconds=3.0, weights={"rest_pose": 1.0, "rest_pose_end": 2.0},
-                            scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE))
+                            scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
+                            seed_connections=[[["bias"], ["*"]]])
     if name == "standing":
         return TaskSettings(name="standing", seconds=6.0,
                             weights={"rest_pose": 1.0, "rest_pose_end": 1.0, "com": 1.0, "feet": 1.0},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
-                            pushes=PushSettings())
+                            pushes=PushSettings(),
+                            seed_connections=[[["bias"], ["*"]], [BALANCE_INPUTS, LEG_AND_TRUNK_OUTPUTS]])
     if name == "reaching":
         return TaskSettings(name="reaching", seconds=8.5,
                             weights={"rest_pose": 0.5, "rest_pose_end": 0.5, "com": 1.0, "feet": 1.0,
                                      "reach": 3.0, "torque": 0.5},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
-                            pose_dofs=None, reach=ReachSettings())
+                            pose_dofs=None, reach=ReachSettings(),
+                            seed_connections=[[["bias"], ["*"]], [REACH_INPUTS, RIGHT_ARM_OUTPUTS],
+                                              [BALANCE_INPUTS, LEG_AND_TRUNK_OUTPUTS]])
     raise ValueError(f"unknown task {name!r}; tasks are {', '.join(TASKS)}")
 
 

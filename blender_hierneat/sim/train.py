@@ -21,6 +21,7 @@ import signal
 import sys
 import threading
 import time
+from fnmatch import fnmatch
 from dataclasses import asdict, dataclass, field
 from types import SimpleNamespace
 from typing import Optional, Sequence
@@ -69,7 +70,7 @@ class TrainSettings:
     episodes: int = 1                 # episodes per individual per generation (averaged)
     final_candidates: int = 8         # top genomes re-evaluated at the end of a module
     final_episodes: int = 6           # held-out episodes for that choice
-    bias_to_outputs: bool = True      # every new genome starts with bias -> each output (weight 0)
+    seed_connections: bool = True     # new genomes start with their task's seed connections (weight 0)
     neat: dict = field(default_factory=lambda: dict(TRAINING_NEAT))   # NeatSettings overrides
     tasks: dict = field(default_factory=dict)       # task name -> TaskSettings dict (overrides defaults)
 
@@ -133,20 +134,29 @@ def derive_seed(*parts) -> int:
     return int.from_bytes(h[:4], "little") & MAX_SEED
 
 
-def add_bias_connections(evo: Evolution) -> None:
-    """Give every genome of a fresh population a connection from the bias input (key -1)
-    to each output, weight 0: a per-module, evolvable offset of every joint target,
-    so the network starts as "hold the rest pose" and need not first discover
-    one connection out of thousands per joint. No random numbers are drawn."""
+def seed_pairs(layout, task: TaskSettings, allowed_inputs: Sequence[str]) -> list[tuple[int, int]]:
+    """(input key, output key) pairs of the task's seed connections (inputs the module may read)."""
+    pairs = []
+    for in_pats, out_pats in task.seed_connections:
+        ins = [i for i, n in enumerate(layout.inputs) if n in allowed_inputs and any(fnmatch(n, p) for p in in_pats)]
+        outs = [o for o, n in enumerate(layout.outputs) if any(fnmatch(n, p) for p in out_pats)]
+        pairs += [(-(i + 1), o) for i in ins for o in outs]
+    return sorted(set(pairs), key=lambda p: (p[1], -p[0]))
+
+
+def add_seed_connections(evo: Evolution, pairs: Sequence[tuple[int, int]]) -> None:
+    """Give every genome of a fresh population the connections ``pairs`` (if missing), weight 0,
+    so a new module starts as "change nothing" and evolution need not first discover one
+    useful connection among thousands. No random numbers are drawn."""
     gc = evo.config.genome_config
     tracker = gc.innovation_tracker
     for _, g in evo.genomes():
-        for o in gc.output_keys:
-            if (-1, o) not in g.connections:
-                c = gc.connection_gene_type((-1, o), innovation=tracker.get_innovation_number(-1, o, "initial_connection"))
+        for key in pairs:
+            if key not in g.connections:
+                c = gc.connection_gene_type(key, innovation=tracker.get_innovation_number(*key, "initial_connection"))
                 c.weight = 0.0
                 c.enabled = True
-                g.connections[(-1, o)] = c
+                g.connections[key] = c
 
 
 def masked(genome, allowed: set):
@@ -234,8 +244,9 @@ class Trainer:
             if self.evolution is None:
                 config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings)
                 self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
-                if s.bias_to_outputs:
-                    add_bias_connections(self.evolution)
+                if s.seed_connections:
+                    add_seed_connections(self.evolution,
+                                         seed_pairs(self.layout, task, task_inputs(self.layout, task.name)))
             fit = self._fitness_function(stage, task)
             while self.evolution.generation < generations:
                 if self.cancel_requested.is_set():

@@ -1,4 +1,4 @@
-"""Everything that touches bpy: properties, operators, panel, rig extraction, bake, export.
+"""Everything that touches bpy: properties, operators, panel, rig extraction, bake, export, training jobs.
 
 Imported only from the package's ``register()``; each submodule registers its
 own CLASSES. Registration runs in order, unregistration in reverse.
@@ -6,9 +6,9 @@ own CLASSES. Registration runs in order, unregistration in reverse.
 
 from __future__ import annotations
 
-from . import operators, panel, props
+from . import operators, panel, props, training
 
-_MODULES = (props, operators, panel)
+_MODULES = (props, training, operators, panel)
 
 
 def register() -> None:

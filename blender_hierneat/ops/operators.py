@@ -18,13 +18,15 @@ from bpy_extras.io_utils import ExportHelper
 from ..sim.rig import ROLE_NAMES, RigError, RigSpec, atomic_write_text
 from ..sim.rig_files import DEFAULT_RIG, find_rig
 from ..sim.trajectory import Trajectory, TrajectoryError
+from ..sim.neat_genome import ControllerError
 from . import bake as bake_mod
 from . import export as export_mod
-from .props import import_options
+from . import playback as playback_mod
+from .props import enabled_modules, import_options
 from .rig_create import build_armature
 from .rig_extract import extract_rigspec, find_armature
 
-USER_ERRORS = (RigError, TrajectoryError, OSError)
+USER_ERRORS = (RigError, TrajectoryError, ControllerError, ValueError, OSError)
 
 
 def _run(op: bpy.types.Operator, fn: Callable[[], set[str]]) -> set[str]:
@@ -140,27 +142,52 @@ class HIERNEAT_OT_export_mjcf(bpy.types.Operator, ExportHelper):
 
 
 class HIERNEAT_OT_bake(bpy.types.Operator):
-    """Bake a trajectory onto the active armature as an action over the scene's frame range"""
+    """Bake onto the active armature over the scene's frame range: a controller simulated with the
+    panel's modules, pushes and reach target, or a trajectory file"""
 
     bl_idname = "hierneat.bake"
-    bl_label = "Bake Trajectory"
+    bl_label = "Bake"
     bl_options = {"REGISTER", "UNDO"}
 
     filepath: StringProperty(name="Trajectory", subtype="FILE_PATH", default="",
-                             description="Trajectory JSON; empty: the one set in the panel")
+                             description="Trajectory JSON to bake as it is; empty: the panel's source")
+    controller: StringProperty(name="Controller", subtype="FILE_PATH", default="",
+                               description="Controller JSON to simulate; empty: the panel's controller")
+    save_trajectory: StringProperty(name="Save Trajectory", subtype="FILE_PATH", default="",
+                                    options={"SKIP_SAVE"},
+                                    description="Also write the simulated trajectory here (JSON)")
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def go() -> set[str]:
-            traj = Trajectory.load(resolve_path(self.filepath or context.scene.hierneat.playback.trajectory_path,
-                                                "trajectory file"))
-            arm = find_armature(context)
-            action = bake_mod.bake_trajectory(arm, traj, scene=context.scene)
             scene = context.scene
+            pb = scene.hierneat.playback
+            arm = find_armature(context)
+            use_trajectory = bool(self.filepath) or (not self.controller and pb.source == "TRAJECTORY")
+            if use_trajectory:
+                traj = Trajectory.load(resolve_path(self.filepath or pb.trajectory_path, "trajectory file"))
+                what = "the trajectory"
+            else:
+                path = self.controller or pb.controller_path or context.window_manager.hierneat_job.controller
+                if not path:
+                    raise RigError("no controller: train one, or choose a controller file in the panel")
+                ctl = playback_mod.load_controller(resolve_path(path, "controller file"))
+                enabled = enabled_modules(pb, ctl.module_names())
+                target = pb.reach_target if pb.reach else None
+                traj, result = playback_mod.play_for_scene(scene, arm, ctl, enabled=enabled, pushes=pb.pushes,
+                                                           reach=pb.reach, target=target, seed=pb.seed)
+                what = (f"modules {', '.join(enabled) or 'none (PD only)'}"
+                        f"{'; pushes' if pb.pushes else ''}"
+                        f"{'; reach target ' + (repr(target.name) if target else 'random') if pb.reach else ''}: "
+                        f"{playback_mod.describe(traj, result)}")
+            if self.save_trajectory:
+                traj.save(resolve_path(self.save_trajectory, "trajectory output path"))
+            action = bake_mod.bake_trajectory(arm, traj, scene=scene)
             frames, _ = bake_mod.sample_frames(traj, scene.frame_start, scene.frame_end, bake_mod.scene_fps(scene))
             if frames[-1] < scene.frame_end:
                 self.report({"WARNING"}, f"the trajectory ends at frame {int(frames[-1])}, before the scene's "
                                          f"end frame {scene.frame_end}")
-            self.report({"INFO"}, f"baked {len(frames)} frames of {len(traj.bodies)} bones into {action.name!r}")
+            self.report({"INFO"}, f"baked {len(frames)} frames of {len(traj.bodies)} bones into {action.name!r} "
+                                  f"({what})")
             return {"FINISHED"}
 
         return _run(self, go)

@@ -1,7 +1,12 @@
 """Scene settings: one PropertyGroup per concern under ``scene.hierneat``.
 
 ``scene.hierneat.rig``      reading and exporting the rig (roles, options, paths)
-``scene.hierneat.playback`` baking a trajectory and exporting the animation
+``scene.hierneat.training`` what to evolve (modules, hierarchical or baseline, budget, seed)
+``scene.hierneat.playback`` baking a controller or a trajectory, exporting the animation
+
+Transient job state (progress of a running training) lives on the
+WindowManager (``window_manager.hierneat_job``, see :mod:`.training`), not in
+the file.
 
 Add a concern (e.g. training) by defining its PropertyGroup here, adding it to
 CLASSES before ``HIERNEAT_PG_scene`` and a PointerProperty to that class.
@@ -10,7 +15,7 @@ The operators turn these into plain ``sim`` dataclasses (:func:`import_options`)
 
 # No `from __future__ import annotations`: Blender reads the property annotations as objects.
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from ..sim.armature_import import ImportOptions
 from ..sim.rig import ROLE_NAMES
@@ -78,9 +83,60 @@ class HIERNEAT_PG_rig(bpy.types.PropertyGroup):
         return {r: getattr(self, f"role_{r}").strip() for r in ROLE_NAMES if getattr(self, f"role_{r}").strip()}
 
 
-class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
-    """Baking a trajectory onto the armature and exporting the animation."""
+MODULES = ("posing", "standing", "reaching")
 
+
+class HIERNEAT_PG_training(bpy.types.PropertyGroup):
+    """What ``hierneat.train`` evolves (the training CLI's options)."""
+
+    train_posing: BoolProperty(name="Posing", default=True, description="Evolve the posing module")
+    train_standing: BoolProperty(name="Standing", default=True, description="Evolve the standing module")
+    train_reaching: BoolProperty(name="Reaching", default=True, description="Evolve the reaching module")
+    mode: EnumProperty(
+        name="Mode",
+        items=(("HIERARCHICAL", "Hierarchical", "One module after another, earlier modules frozen and kept on"),
+               ("BASELINE", "Baseline", "The last module's task from scratch in one network (for comparison)")),
+        default="HIERARCHICAL",
+    )
+    population: IntProperty(name="Population", default=150, min=4, soft_max=500,
+                            description="Genomes per generation")
+    generations: IntProperty(name="Generations", default=0, min=0, soft_max=500,
+                             description="Generations per module; 0: the default budgets "
+                                         "(posing 15, standing 25, reaching 40)")
+    seed: IntProperty(name="Seed", default=1, min=0, description="Same seed and settings: same controller")
+
+    def modules(self) -> list[str]:
+        return [m for m in MODULES if getattr(self, f"train_{m}")]
+
+
+class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
+    """Baking a controller (or a trajectory) onto the armature and exporting the animation."""
+
+    source: EnumProperty(
+        name="Source",
+        items=(("CONTROLLER", "Controller", "Simulate a controller over the scene's frame range"),
+               ("TRAJECTORY", "Trajectory", "Bake a trajectory file as it is")),
+        default="CONTROLLER",
+    )
+    controller_path: StringProperty(
+        name="Controller",
+        description="Controller JSON to play; set by training when it ends",
+        subtype="FILE_PATH",
+        default="",
+    )
+    use_posing: BoolProperty(name="Posing", default=True, description="Posing module on during playback")
+    use_standing: BoolProperty(name="Standing", default=True, description="Standing module on during playback")
+    use_reaching: BoolProperty(name="Reaching", default=True, description="Reaching module on during playback")
+    pushes: BoolProperty(name="Pushes", default=False,
+                         description="Random pushes at the pelvis (the standing task's: 50-150 N every 2 s)")
+    reach: BoolProperty(name="Reach", default=False,
+                        description="Run the reach cycle (reach, return, reach...) towards the target")
+    reach_target: PointerProperty(
+        name="Target", type=bpy.types.Object,
+        description="Object whose world position is the reach target (may be animated); "
+                    "empty: random targets from the seed",
+    )
+    seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the pushes and random targets")
     trajectory_path: StringProperty(
         name="Trajectory",
         description="Trajectory JSON (hierneat-trajectory/1) to bake",
@@ -105,6 +161,7 @@ class HIERNEAT_PG_scene(bpy.types.PropertyGroup):
     """Everything HierNEAT keeps on a scene."""
 
     rig: PointerProperty(type=HIERNEAT_PG_rig)
+    training: PointerProperty(type=HIERNEAT_PG_training)
     playback: PointerProperty(type=HIERNEAT_PG_playback)
 
 
@@ -114,7 +171,17 @@ def import_options(rig: HIERNEAT_PG_rig) -> ImportOptions:
                          visual_meshes=rig.visual_meshes, total_mass=rig.total_mass, roles=rig.roles_dict())
 
 
-CLASSES = (HIERNEAT_PG_rig, HIERNEAT_PG_playback, HIERNEAT_PG_scene)
+def enabled_modules(playback: HIERNEAT_PG_playback, names: list[str]) -> list[str]:
+    """The controller's modules whose playback toggle is on (``baseline_reaching`` follows Reaching)."""
+    out = []
+    for name in names:
+        base = name[len("baseline_"):] if name.startswith("baseline_") else name
+        if getattr(playback, f"use_{base}", True):
+            out.append(name)
+    return out
+
+
+CLASSES = (HIERNEAT_PG_rig, HIERNEAT_PG_training, HIERNEAT_PG_playback, HIERNEAT_PG_scene)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
 
 

@@ -153,6 +153,9 @@ def test_bake_errors_are_clear_and_change_nothing(tmp_path):
     (tmp_path / "nan.json").write_text(random_trajectory(spec, 3).to_json().replace("0.0", "NaN", 1))
     with pytest.raises(RuntimeError, match="NaN is not allowed"):
         bpy.ops.hierneat.bake(filepath=str(tmp_path / "nan.json"))
+    with pytest.raises(RuntimeError, match="no controller: train one"):
+        bpy.ops.hierneat.bake()                      # the panel's default source: a controller, none yet
+    bpy.context.scene.hierneat.playback.source = "TRAJECTORY"
     with pytest.raises(RuntimeError, match="no trajectory file given"):
         bpy.ops.hierneat.bake()
     with pytest.raises(RuntimeError, match="cannot read trajectory file"):

@@ -1,0 +1,435 @@
+"""Training jobs: the worker subprocess, its event log, and polling. No bpy in this module.
+
+A job is a folder (rig.json, events.jsonl, ck/, controller.json, worker.log)
+and one worker process, ``<interpreter> -m blender_hierneat.sim train ...``
+(the training CLI in :mod:`..sim.cli`), started with its stdin a pipe that we
+hold open and never write: when Blender dies the pipe closes and the worker
+(``--watch-stdin``) checkpoints, writes its best controller and exits.
+
+:func:`poll_job` is the one way to follow a job: it reads the new event lines
+(:func:`..sim.events.read_events`), checks the process and returns a
+:class:`JobStatus`. The panel's timer calls it; so do headless code and tests
+(timers never fire in background mode). Nothing here waits for the worker,
+except :func:`terminate_all` at exit.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+from ..sim.events import read_events
+
+PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# The package's import name for the worker: the folder name (an extension is imported by
+# Blender as bl_ext.<repo>.blender_hierneat, but its folder is plain blender_hierneat).
+WORKER_MODULE = os.path.basename(PACKAGE_DIR) + ".sim"
+POLL_SECONDS = 0.5
+CANCEL_GRACE_SECONDS = 40.0     # the worker checkpoints within one evaluation batch; then it is killed
+_WINDOWS = sys.platform == "win32"
+
+RUNNING, DONE, CANCELLED, FAILED = "RUNNING", "DONE", "CANCELLED", "FAILED"
+
+
+@dataclass
+class TrainRequest:
+    """What to train: the training CLI's options (see ``python -m blender_hierneat.sim train --help``)."""
+
+    modules: list
+    baseline: bool = False
+    population: int = 150
+    generations: int = 0            # per module; 0: the trainer's per-module budgets
+    seed: int = 1
+    workers: int = 0                # simulation threads; 0: all cores
+    settings_path: str = ""         # optional JSON of TrainSettings overrides (--settings)
+
+    def stages(self) -> list[tuple[str, int]]:
+        """(module or ``baseline_<module>``, generations) in training order, as the trainer runs them."""
+        from ..sim.train import TrainSettings
+
+        s = TrainSettings(modules=list(self.modules), baseline=self.baseline, seed=self.seed,
+                          population=self.population)
+        if self.settings_path:
+            import json
+
+            with open(self.settings_path, encoding="utf-8") as fh:
+                over = json.load(fh)
+            if isinstance(over, dict) and isinstance(over.get("generations"), dict):
+                s.generations = {**s.generations, **over["generations"]}
+        if self.generations:
+            s.generations = {m: self.generations for m in s.modules}
+        s.validate()
+        return s.stages()
+
+
+@dataclass
+class JobStatus:
+    """What the panel shows. Times in seconds; ``progress`` 0..1 over all modules' generations."""
+
+    state: str = RUNNING
+    module: str = ""
+    module_index: int = 0
+    modules: list = field(default_factory=list)
+    generation: int = 0             # generations finished in the current module
+    generations: int = 0            # that module's budget
+    best: Optional[float] = None
+    fitness_max: Optional[float] = None
+    progress: float = 0.0
+    elapsed: float = 0.0
+    remaining: Optional[float] = None
+    message: str = ""
+    controller: Optional[str] = None   # the controller file, once written (done or cancelled)
+    exit_code: Optional[int] = None
+    events: list = field(default_factory=list)   # the events read by the last poll
+
+    @property
+    def finished(self) -> bool:
+        return self.state != RUNNING
+
+
+@dataclass
+class Job:
+    """A started worker and its folder. Create with :func:`start_job`."""
+
+    folder: str
+    rig_path: str
+    controller_path: str
+    events_path: str
+    checkpoint_dir: str
+    log_path: str
+    command: list
+    process: subprocess.Popen
+    stages: list                    # [(stage name, generations)]
+    started: float = field(default_factory=time.monotonic)
+    offset: int = 0
+    status: JobStatus = field(default_factory=JobStatus)
+    cancel_time: Optional[float] = None
+    stage_seconds: dict = field(default_factory=dict)   # stage -> [seconds per generation]
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+
+_JOBS: list[Job] = []
+
+
+def running_jobs() -> list[Job]:
+    return [j for j in _JOBS if j.process.poll() is None]
+
+
+# ------------------------------------------------------------------ the worker
+def default_interpreter(executable: str = sys.executable, prefix: str = sys.prefix,
+                        blender_binary: str = "") -> str:
+    """The Python that runs the worker: Blender's own, else one with the same version.
+
+    Blender's bundled Python (``<version>/python/bin/python3.x``) is ``sys.executable``
+    and lies under ``sys.prefix``; bpy from PyPI has the venv's Python there. A
+    Blender built on the system Python (Debian's 3.4) reports the first
+    ``python3.x`` on PATH as ``sys.executable``, which may be another
+    installation: the one under ``sys.prefix`` (``/usr/bin/python3.11``) matches
+    Blender's ABI, so it comes first. Returns "" if none is found.
+    """
+    import shutil
+
+    ver = f"{sys.version_info.major}.{sys.version_info.minor}"
+    exe = os.path.abspath(executable) if executable else ""
+    blender = os.path.abspath(blender_binary) if blender_binary else ""
+
+    def usable(path: str) -> bool:
+        return bool(path) and os.path.isfile(path) and os.access(path, os.X_OK) and \
+            path != blender and not os.path.basename(path).lower().startswith("blender")
+
+    def under(path: str, folder: str) -> bool:
+        try:
+            return os.path.commonpath([os.path.abspath(path), os.path.abspath(folder)]) == os.path.abspath(folder)
+        except ValueError:
+            return False
+
+    names = ("python.exe",) if _WINDOWS else (f"python{ver}", "python3", "python")
+    candidates = []
+    if exe and prefix and under(exe, prefix):
+        candidates.append(exe)
+    for sub in ("bin", ""):
+        for n in names:
+            candidates.append(os.path.join(prefix, sub, n) if sub else os.path.join(prefix, n))
+    candidates.append(exe)
+    for n in names:
+        candidates.append(shutil.which(n) or "")
+    for c in candidates:
+        if usable(c):
+            return c
+    return ""
+
+
+def import_paths() -> list[str]:
+    """Folders the worker needs on PYTHONPATH: the one holding this package, then those of
+    mujoco, neat and numpy as imported here (an extension's wheels live in Blender's
+    ``extensions/.local/lib/python3.x/site-packages``)."""
+    paths = [os.path.dirname(PACKAGE_DIR)]
+    for name in ("mujoco", "neat", "numpy"):
+        try:
+            mod = __import__(name)
+        except ImportError:
+            continue
+        folder = os.path.dirname(os.path.dirname(os.path.abspath(mod.__file__)))
+        if folder not in paths:
+            paths.append(folder)
+    return paths
+
+
+def worker_env(paths: Sequence[str], base: Optional[dict] = None) -> dict:
+    env = dict(os.environ if base is None else base)
+    old = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env["PYTHONPATH"] = os.pathsep.join(list(paths) + [p for p in old if p not in paths])
+    env["PYTHONUNBUFFERED"] = "1"
+    env.pop("PYTHONHOME", None)     # Blender may set it for its own Python; the worker finds its own
+    return env
+
+
+def worker_command(interpreter: str, job_folder: str, request: TrainRequest) -> list[str]:
+    """The training CLI's command line for a job folder."""
+    cmd = [interpreter, "-m", WORKER_MODULE, "train",
+           "--rig", os.path.join(job_folder, "rig.json"),
+           "--modules", ",".join(request.modules),
+           "--out", os.path.join(job_folder, "controller.json"),
+           "--seed", str(int(request.seed)),
+           "--population", str(int(request.population)),
+           "--workers", str(int(request.workers)),
+           "--events", os.path.join(job_folder, "events.jsonl"),
+           "--resume", os.path.join(job_folder, "ck"),
+           "--watch-stdin", "--quiet"]
+    if request.baseline:
+        cmd.append("--baseline")
+    if request.generations:
+        cmd += ["--generations", str(int(request.generations))]
+    if request.settings_path:
+        cmd += ["--settings", request.settings_path]
+    return cmd
+
+
+def new_job_folder(base: str, now: Optional[float] = None) -> str:
+    """``base/<YYYYmmdd-HHMMSS>`` (``-2``, ``-3``... if taken), created."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now))
+    path, n = os.path.join(base, stamp), 1
+    while True:
+        try:
+            os.makedirs(path)
+            return path
+        except FileExistsError:
+            n += 1
+            path = os.path.join(base, f"{stamp}-{n}")
+
+
+def start_job(folder: str, request: TrainRequest, interpreter: str,
+              paths: Optional[Sequence[str]] = None) -> Job:
+    """Start the worker on ``folder/rig.json`` (which the caller wrote). Returns at once.
+
+    Raises OSError (with a message naming the interpreter) when it cannot start;
+    ValueError for settings the trainer would reject."""
+    if not interpreter:
+        raise OSError("no Python interpreter found for the training worker; set one in the add-on preferences")
+    if not os.path.isfile(interpreter):
+        raise OSError(f"the training interpreter {interpreter!r} does not exist; fix it in the add-on preferences")
+    stages = request.stages()
+    cmd = worker_command(interpreter, folder, request)
+    log_path = os.path.join(folder, "worker.log")
+    kw: dict = {}
+    if _WINDOWS:
+        kw["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
+    with open(log_path, "ab") as log:
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, cwd=folder,
+                                env=worker_env(import_paths() if paths is None else paths), **kw)
+    job = Job(folder=folder, rig_path=os.path.join(folder, "rig.json"),
+              controller_path=os.path.join(folder, "controller.json"),
+              events_path=os.path.join(folder, "events.jsonl"), checkpoint_dir=os.path.join(folder, "ck"),
+              log_path=log_path, command=cmd, process=proc, stages=[tuple(s) for s in stages])
+    job.status.modules = [s for s, _ in job.stages]
+    job.status.module = job.stages[0][0]
+    job.status.generations = job.stages[0][1]
+    _JOBS.append(job)
+    return job
+
+
+# ------------------------------------------------------------------ polling
+def _total_generations(job: Job) -> int:
+    return max(1, sum(g for _, g in job.stages))
+
+
+def _apply_event(job: Job, ev: dict) -> None:
+    st = job.status
+    kind = ev.get("type")
+    if kind == "start" and isinstance(ev.get("modules"), list):
+        st.modules = list(ev["modules"])
+    elif kind == "generation":
+        stage = ev.get("module", st.module)
+        if stage != st.module:
+            st.best = None
+        st.module = stage
+        if stage in st.modules:
+            st.module_index = st.modules.index(stage)
+        st.generation = int(ev.get("generation", 0)) + 1
+        st.generations = int(ev.get("generations") or st.generations)
+        st.best = ev.get("best")
+        st.fitness_max = ev.get("fitness_max")
+        job.stage_seconds.setdefault(stage, []).append(float(ev.get("seconds") or 0.0))
+        # keep our budget in step with the worker's (a resumed job may differ)
+        job.stages = [(s, st.generations if s == stage else g) for s, g in job.stages]
+    elif kind == "module_done":
+        st.generation = st.generations
+        if st.module_index + 1 < len(st.modules):
+            st.module_index += 1
+            st.module = st.modules[st.module_index]
+            st.generation = 0
+            st.generations = dict(job.stages).get(st.module, 0)
+            st.best = None
+    elif kind in ("done", "cancelled"):
+        st.controller = ev.get("controller") or None
+    elif kind == "error":
+        st.message = str(ev.get("message") or "the training worker failed")
+
+
+def _progress(job: Job) -> tuple[float, Optional[float]]:
+    """Fraction of all generations done and an estimate of the seconds left."""
+    st = job.status
+    budgets = dict(job.stages)
+    done = sum(budgets.get(s, 0) for s in st.modules[:st.module_index]) + st.generation
+    total = _total_generations(job)
+    frac = min(1.0, done / total)
+    if st.state != RUNNING:
+        return (1.0 if st.state == DONE else frac), 0.0 if st.state == DONE else None
+    if done == 0:
+        return frac, None
+    # this module's mean seconds per generation for its rest; the mean over all so far for later modules
+    all_secs = [x for v in job.stage_seconds.values() for x in v]
+    here = job.stage_seconds.get(st.module) or all_secs
+    per_gen_here = sum(here) / len(here) if here else 0.0
+    per_gen_all = sum(all_secs) / len(all_secs) if all_secs else per_gen_here
+    later = sum(budgets.get(s, 0) for s in st.modules[st.module_index + 1:])
+    left = per_gen_here * max(0, st.generations - st.generation) + per_gen_all * later
+    return frac, left
+
+
+def _log_tail(path: str, lines: int = 6) -> str:
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - 4000))
+            text = fh.read().decode("utf-8", "replace")
+    except OSError:
+        return ""
+    rows = [r.strip() for r in text.splitlines() if r.strip()]
+    for r in reversed(rows):            # the CLI's own one-line error, if any
+        if r.startswith("error:"):
+            return r[len("error:"):].strip()
+    return " | ".join(rows[-lines:])
+
+
+def poll_job(job: Job) -> JobStatus:
+    """Read the job's new events and check its process; returns (and keeps) its status.
+
+    States: RUNNING, DONE (exit 0, controller written), CANCELLED (exit 130 or a
+    ``cancelled`` event; ``controller`` is the best so far, or None if no
+    generation had finished), FAILED (an ``error`` event or any other exit;
+    ``message`` says why). Never blocks."""
+    st = job.status
+    if st.finished:
+        st.events = []
+        return st
+    rc = job.process.poll()          # first: every event written before the exit is read below
+    events: list = []
+    if os.path.exists(job.events_path):
+        events, job.offset = read_events(job.events_path, job.offset)
+    for ev in events:
+        _apply_event(job, ev)
+    st.events = events
+    st.elapsed = time.monotonic() - job.started
+    if rc is None and job.cancel_time is not None and time.monotonic() - job.cancel_time > CANCEL_GRACE_SECONDS:
+        job.process.kill()           # it did not stop in time
+    if rc is not None:
+        st.exit_code = rc
+        _close_stdin(job)
+        kinds = {e.get("type") for e in events}
+        if st.message or "error" in kinds:
+            st.state = FAILED
+        elif rc == 0 and os.path.isfile(job.controller_path):
+            st.state = DONE
+            st.controller = st.controller or job.controller_path
+        elif rc == 130 or job.cancel_time is not None:
+            st.state = CANCELLED
+            if st.controller and not os.path.isfile(st.controller):
+                st.controller = None
+            st.message = "cancelled: kept the best controller so far" if st.controller else \
+                "cancelled before a generation finished: no controller"
+        else:
+            st.state = FAILED
+        if st.state == FAILED and not st.message:
+            tail = _log_tail(job.log_path)
+            st.message = f"the training worker exited with code {rc}" + (f": {tail}" if tail else "")
+        elif st.state == FAILED and rc not in (0, None):
+            st.message = f"{st.message} (worker exit code {rc})"
+        if st.state == FAILED:
+            st.controller = None
+    st.progress, st.remaining = _progress(job)
+    return st
+
+
+# ------------------------------------------------------------------ stopping
+def _close_stdin(job: Job) -> None:
+    try:
+        if job.process.stdin is not None and not job.process.stdin.closed:
+            job.process.stdin.close()
+    except OSError:
+        pass
+
+
+def cancel_job(job: Job) -> None:
+    """Ask the worker to stop: it checkpoints, writes the best controller so far and exits (130).
+
+    POSIX: SIGTERM. Windows (no SIGTERM handler there): closing its stdin, which
+    the worker watches. Either way :func:`poll_job` kills it if it has not gone
+    after CANCEL_GRACE_SECONDS. Does not wait."""
+    if job.process.poll() is not None:
+        return
+    if job.cancel_time is None:
+        job.cancel_time = time.monotonic()
+    if _WINDOWS:
+        _close_stdin(job)
+    else:
+        try:
+            job.process.send_signal(signal.SIGTERM)
+        except OSError:
+            pass
+
+
+def terminate_all(timeout: float = 10.0) -> None:
+    """Stop every running job (cancel, then kill what is still there after ``timeout`` s) and reap them.
+
+    Called at interpreter exit, when another file is loaded, and when the add-on
+    is disabled."""
+    running = running_jobs()
+    for job in running:
+        cancel_job(job)
+    deadline = time.monotonic() + timeout
+    for job in running:
+        try:
+            job.process.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            job.process.kill()
+            job.process.wait()
+        _close_stdin(job)
+
+
+def forget_finished() -> None:
+    """Drop finished jobs from the registry (their folders stay)."""
+    _JOBS[:] = [j for j in _JOBS if j.process.poll() is None or not j.status.finished]
+
+
+atexit.register(terminate_all)

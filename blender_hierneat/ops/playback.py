@@ -1,0 +1,129 @@
+"""Playing a controller for the scene (``hierneat.bake`` with a controller).
+
+What is simulated comes from :func:`..sim.playback.play`; this module only
+turns the scene into its arguments: the duration from the frame range and
+fps, the enabled modules from the panel's toggles, and the reach target from
+a scene object's world position, sampled on the scene frames and resampled to
+the controller's control steps (50 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Optional, Sequence
+
+import bpy
+import numpy as np
+
+from ..sim.controller import Controller
+from ..sim.trajectory import Trajectory
+from .bake import scene_fps
+
+_CONTROLLERS: dict[str, tuple[tuple, Controller]] = {}
+
+
+def load_controller(path: str) -> Controller:
+    """``Controller.load``, cached by path, size and modification time (the panel asks on every redraw)."""
+    st = os.stat(path)
+    key = (st.st_size, st.st_mtime_ns)
+    hit = _CONTROLLERS.get(path)
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    ctl = Controller.load(path)
+    _CONTROLLERS.clear()            # one file at a time is all the panel needs
+    _CONTROLLERS[path] = (key, ctl)
+    return ctl
+
+
+def control_steps(frame_count: int, fps: float, control_hz: float) -> tuple[float, int]:
+    """(seconds, control steps) covering ``frame_count`` frames at ``fps``: every frame gets a pose."""
+    steps = int(math.ceil(frame_count * control_hz / fps - 1e-9))
+    return steps / control_hz, steps
+
+
+def _animated(obj: bpy.types.Object) -> bool:
+    o = obj
+    while o is not None:
+        ad = o.animation_data
+        if ad is not None and (ad.action is not None or len(ad.drivers) or len(ad.nla_tracks)):
+            return True
+        if len(o.constraints):
+            return True
+        o = o.parent
+    return False
+
+
+def sample_world_positions(scene: bpy.types.Scene, obj: bpy.types.Object, frame_start: int, fps: float,
+                           steps: int, control_hz: float) -> np.ndarray:
+    """``obj``'s world position at each control step, shape ``(steps, 3)``, metres.
+
+    Control step ``k`` starts at ``k / control_hz`` seconds, i.e. at scene frame
+    ``frame_start + k * fps / control_hz``: the object is sampled on the whole
+    scene frames around those times (``frame_set``, so keys, constraints,
+    parents and drivers all count) and linearly interpolated. A static object is
+    read once. The scene's current frame is restored."""
+    if not _animated(obj):
+        return np.tile(np.array(obj.matrix_world.translation, dtype=np.float64), (steps, 1))
+    at = frame_start + np.arange(steps) * (fps / control_hz)
+    frames = np.arange(int(math.floor(at[0])), int(math.ceil(at[-1])) + 1)
+    current, sub = scene.frame_current, scene.frame_subframe
+    pos = np.empty((len(frames), 3))
+    try:
+        for i, f in enumerate(frames):
+            scene.frame_set(int(f))
+            pos[i] = obj.matrix_world.translation
+    finally:
+        scene.frame_set(current, subframe=sub)
+    return np.column_stack([np.interp(at, frames, pos[:, k]) for k in range(3)])
+
+
+def world_to_sim_offset(arm_obj: bpy.types.Object, ctl: Controller) -> np.ndarray:
+    """What to add to a Blender world position to get the simulation's: the controller's rig
+    was read where the armature stood then; if it has been moved since, targets move with it."""
+    root = ctl.spec.bodies[0]
+    bone = arm_obj.data.bones.get(root.bone)
+    if bone is None:
+        return np.zeros(3)
+    head = np.array(arm_obj.matrix_world @ bone.head_local, dtype=np.float64)
+    return np.asarray(root.pos, float) - head
+
+
+def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Controller, *,
+                   enabled: Optional[Sequence[str]], pushes: bool, reach: bool,
+                   target: Optional[bpy.types.Object], seed: int, frame_start: Optional[int] = None,
+                   frame_end: Optional[int] = None, fps: Optional[float] = None):
+    """Simulate ``ctl`` over the scene's frame range at its fps; returns ``(Trajectory, episode result)``.
+
+    ``target``: with ``reach``, the reach target follows this object (None: random targets)."""
+    frame_start = scene.frame_start if frame_start is None else int(frame_start)
+    frame_end = scene.frame_end if frame_end is None else int(frame_end)
+    fps = scene_fps(scene) if fps is None else float(fps)
+    if frame_end < frame_start:
+        raise ValueError(f"the frame range {frame_start}..{frame_end} is empty")
+    hz = ctl.sim.control_hz
+    seconds, steps = control_steps(frame_end - frame_start + 1, fps, hz)
+    target_world = None
+    if reach and target is not None:
+        target_world = sample_world_positions(scene, target, frame_start, fps, steps, hz) + \
+            world_to_sim_offset(arm_obj, ctl)
+    from ..sim.playback import play
+
+    return play(ctl, enabled=list(enabled) if enabled is not None else None, seconds=seconds, fps=fps,
+                pushes=pushes, reach=reach, seed=seed, target_world=target_world)
+
+
+def describe(traj: Trajectory, result) -> str:
+    """One line on what happened in a played episode."""
+    from ..sim.evaluate import FAIL_NAMES
+
+    code = int(result.failure[0])
+    pushes = sum(1 for e in traj.events if e.get("type") == "push")
+    parts = [f"{traj.frame_count} frames"]
+    if pushes:
+        parts.append(f"{pushes} push(es)")
+    errs = list(result.reach_end_errors[0]) if getattr(result, "reach_end_errors", None) else []
+    if errs:
+        parts.append("reach error " + ", ".join(f"{e * 100:.0f} cm" for e in errs))
+    parts.append(f"episode ended early: {FAIL_NAMES.get(code, code)}" if code else "stayed up")
+    return ", ".join(parts)

@@ -1,0 +1,328 @@
+"""Training from Blender: ``hierneat.train`` / ``hierneat.train_cancel`` / ``hierneat.train_poll``,
+the add-on preferences (interpreter, workers) and the job's transient state on the WindowManager.
+
+``hierneat.train`` exports the active armature's RigSpec into a job folder
+(``//hierneat_jobs/<timestamp>`` next to a saved .blend, else a temporary
+folder), starts the worker (:mod:`.jobs`) and returns at once. A
+``bpy.app.timers`` function calls ``hierneat.train_poll`` twice a second:
+:func:`.jobs.poll_job` reads the new events, the state on
+``window_manager.hierneat_job`` is updated, the sidebar redrawn, and when the
+job ends its controller becomes the panel's controller and the outcome is
+reported (an error as an ERROR report, which lands in the status bar and the
+Info log). Timers never fire in background mode: headless code calls
+:func:`check_active_job` (or the operator) itself.
+
+No process outlives Blender: the worker's stdin is a pipe only we hold (it
+stops when that closes, however Blender ends); ``atexit`` and a ``load_pre``
+handler cancel running jobs too.
+"""
+
+# No `from __future__ import annotations`: Blender reads the property annotations as objects.
+import os
+import tempfile
+import traceback
+from typing import Optional
+
+import bpy
+from bpy.app.handlers import persistent
+from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+
+from ..sim.neat_genome import ControllerError
+from ..sim.rig import RigError
+from . import jobs
+from .props import import_options
+from .rig_extract import extract_rigspec, find_armature
+
+ADDON = __package__.rpartition(".")[0]      # "blender_hierneat" or "bl_ext.<repo>.blender_hierneat"
+STATES = (("IDLE", "Idle", ""), ("RUNNING", "Running", ""), ("DONE", "Done", ""),
+          ("CANCELLED", "Cancelled", ""), ("FAILED", "Failed", ""))
+
+_active: Optional[jobs.Job] = None          # the job the panel follows
+_active_scene: str = ""                     # the scene that started it (gets its controller)
+
+
+# ------------------------------------------------------------------ preferences
+class HIERNEAT_AP_preferences(bpy.types.AddonPreferences):
+    bl_idname = ADDON
+
+    interpreter: StringProperty(
+        name="Python Interpreter", subtype="FILE_PATH", default="",
+        description="Python that runs the training worker; empty: Blender's own "
+                    "(it needs numpy; mujoco and neat-python come from the extension's wheels)",
+    )
+    workers: IntProperty(
+        name="Worker Threads", default=0, min=0, soft_max=64,
+        description="Simulation threads of the training worker; 0: all cores but one",
+    )
+
+    def draw(self, context: bpy.types.Context) -> None:
+        col = self.layout.column()
+        col.prop(self, "interpreter")
+        if not self.interpreter.strip():
+            col.label(text=f"Default: {default_interpreter() or 'none found'}", icon="INFO")
+        col.prop(self, "workers")
+
+
+def default_interpreter() -> str:
+    return jobs.default_interpreter(blender_binary=getattr(bpy.app, "binary_path", "") or "")
+
+
+def job_preferences(context: bpy.types.Context) -> tuple[str, int]:
+    """(interpreter, worker threads) from the add-on preferences, defaults where unset
+    (also when the add-on was registered by a script and has no preferences entry)."""
+    addon = context.preferences.addons.get(ADDON)
+    prefs = getattr(addon, "preferences", None) if addon is not None else None
+    interpreter = (prefs.interpreter.strip() if prefs is not None else "") or default_interpreter()
+    workers = int(prefs.workers) if prefs is not None else 0
+    if workers <= 0:
+        workers = max(1, (os.cpu_count() or 2) - 1)
+    return (bpy.path.abspath(interpreter) if interpreter.startswith("//") else interpreter), workers
+
+
+# ------------------------------------------------------------------ transient state
+class HIERNEAT_PG_job(bpy.types.PropertyGroup):
+    """The followed training job, as the panel shows it (on the WindowManager: not saved)."""
+
+    state: EnumProperty(name="State", items=STATES, default="IDLE")
+    module: StringProperty(name="Module")
+    module_index: IntProperty(name="Module Index")
+    module_count: IntProperty(name="Modules")
+    generation: IntProperty(name="Generation")
+    generations: IntProperty(name="Generations")
+    best: FloatProperty(name="Best Fitness", default=float("nan"))
+    fitness_max: FloatProperty(name="Fitness Max", default=float("nan"))
+    progress: FloatProperty(name="Progress", subtype="FACTOR", min=0.0, max=1.0)
+    elapsed: FloatProperty(name="Elapsed", unit="TIME_ABSOLUTE")
+    remaining: FloatProperty(name="Remaining", default=-1.0)
+    message: StringProperty(name="Message")
+    folder: StringProperty(name="Job Folder", subtype="DIR_PATH")
+    controller: StringProperty(name="Controller", subtype="FILE_PATH")
+    pid: IntProperty(name="Worker PID")
+
+
+def active_job() -> Optional[jobs.Job]:
+    return _active
+
+
+def _sync(wm: bpy.types.WindowManager, job: jobs.Job, st: jobs.JobStatus) -> None:
+    s = wm.hierneat_job
+    s.state = st.state
+    s.module = st.module
+    s.module_index = st.module_index
+    s.module_count = len(st.modules)
+    s.generation = st.generation
+    s.generations = st.generations
+    s.best = float("nan") if st.best is None else float(st.best)
+    s.fitness_max = float("nan") if st.fitness_max is None else float(st.fitness_max)
+    s.progress = float(st.progress)
+    s.elapsed = float(st.elapsed)
+    s.remaining = -1.0 if st.remaining is None else float(st.remaining)
+    s.message = st.message
+    s.folder = job.folder
+    s.controller = st.controller or ""
+    s.pid = job.pid
+
+
+def _adopt_controller(path: str) -> None:
+    scene = bpy.data.scenes.get(_active_scene) if _active_scene else None
+    scene = scene or bpy.context.scene
+    if scene is None or not hasattr(scene, "hierneat"):
+        return
+    rel = bpy.path.relpath(path) if bpy.data.filepath else path
+    scene.hierneat.playback.controller_path = rel
+    scene.hierneat.playback.source = "CONTROLLER"
+
+
+def check_active_job(wm: Optional[bpy.types.WindowManager] = None) -> tuple[Optional[jobs.JobStatus], Optional[tuple]]:
+    """Poll the followed job (:func:`.jobs.poll_job`) and update the panel state.
+
+    Returns ``(status or None if there is no job, (report level, message) when it
+    has just ended, else None)``. A finished job's controller becomes the scene's
+    playback controller."""
+    global _active
+    job = _active
+    if job is None:
+        return None, None
+    was_finished = job.status.finished
+    st = jobs.poll_job(job)
+    wm = wm or bpy.context.window_manager
+    if wm is not None:
+        _sync(wm, job, st)
+    if not st.finished or was_finished:
+        return st, None
+    if st.controller:
+        _adopt_controller(st.controller)
+    if st.state == jobs.DONE:
+        return st, ({"INFO"}, f"training finished: {', '.join(st.modules)} -> {st.controller}")
+    if st.state == jobs.CANCELLED:
+        return st, ({"WARNING"}, f"training {st.message}" + (f" ({st.controller})" if st.controller else ""))
+    return st, ({"ERROR"}, f"training failed: {st.message}")
+
+
+def _redraw() -> None:
+    wm = bpy.context.window_manager
+    for window in getattr(wm, "windows", []):
+        screen = window.screen
+        for area in (screen.areas if screen else []):
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
+
+
+def _tick() -> Optional[float]:
+    """The panel's timer: poll through the operator (so the outcome is reported), redraw."""
+    job = _active
+    if job is None:
+        return None
+    try:
+        bpy.ops.hierneat.train_poll()
+    except RuntimeError:
+        pass                         # an ERROR report: it is in the window manager's reports already
+    except Exception:
+        traceback.print_exc()
+    _redraw()
+    jobs.forget_finished()
+    return jobs.POLL_SECONDS if _active is not None and not _active.status.finished else None
+
+
+def _start_timer() -> None:
+    if not bpy.app.timers.is_registered(_tick):
+        bpy.app.timers.register(_tick, first_interval=jobs.POLL_SECONDS, persistent=True)
+
+
+# ------------------------------------------------------------------ operators
+def _job_base_folder() -> str:
+    if bpy.data.filepath:
+        return bpy.path.abspath("//hierneat_jobs")
+    return tempfile.mkdtemp(prefix="hierneat_jobs_")
+
+
+class HIERNEAT_OT_train(bpy.types.Operator):
+    """Evolve a controller for the active armature in a background process (Blender stays responsive)"""
+
+    bl_idname = "hierneat.train"
+    bl_label = "Start Training"
+    bl_options = {"REGISTER"}
+
+    interpreter: StringProperty(name="Interpreter", default="", options={"HIDDEN", "SKIP_SAVE"},
+                                description="Python for the worker; empty: the add-on preference")
+    workers: IntProperty(name="Workers", default=0, min=0, options={"HIDDEN", "SKIP_SAVE"},
+                         description="Simulation threads; 0: the add-on preference")
+    settings_path: StringProperty(name="Settings", default="", subtype="FILE_PATH", options={"HIDDEN", "SKIP_SAVE"},
+                                  description="JSON file of TrainSettings overrides (tasks, NEAT, budgets)")
+    folder: StringProperty(name="Job Folder", default="", subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"},
+                           description="Parent folder of the job folder; empty: //hierneat_jobs, or a temporary "
+                                       "folder for an unsaved file")
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if _active is not None and not _active.status.finished:
+            cls.poll_message_set("a training job is running; cancel it first")
+            return False
+        return True
+
+    def execute(self, context: bpy.types.Context) -> set:
+        global _active, _active_scene
+        try:
+            tr = context.scene.hierneat.training
+            modules = tr.modules()
+            if not modules:
+                raise ValueError("no module to evolve: tick posing, standing or reaching")
+            interpreter, workers = job_preferences(context)
+            request = jobs.TrainRequest(
+                modules=modules, baseline=tr.mode == "BASELINE", population=tr.population,
+                generations=tr.generations, seed=tr.seed, workers=self.workers or workers,
+                settings_path=os.path.abspath(bpy.path.abspath(self.settings_path)) if self.settings_path else "")
+            request.stages()                              # the trainer's own checks, before anything starts
+            spec, warnings = extract_rigspec(context, find_armature(context), import_options(context.scene.hierneat.rig))
+            for w in warnings:
+                self.report({"WARNING"}, w)
+            base = os.path.abspath(bpy.path.abspath(self.folder)) if self.folder else _job_base_folder()
+            folder = jobs.new_job_folder(base)
+            spec.save(os.path.join(folder, "rig.json"))
+            job = jobs.start_job(folder, request, self.interpreter or interpreter)
+        except (RigError, ControllerError, ValueError, OSError) as exc:
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        except Exception as exc:
+            traceback.print_exc()
+            self.report({"ERROR"}, f"HierNEAT internal error ({type(exc).__name__}: {exc}); see the console")
+            return {"CANCELLED"}
+        _active, _active_scene = job, context.scene.name
+        _sync(context.window_manager, job, job.status)
+        _start_timer()
+        mode = "baseline" if request.baseline else "hierarchical"
+        self.report({"INFO"}, f"training {', '.join(modules)} ({mode}, population {request.population}) "
+                              f"in {folder}, worker pid {job.pid}")
+        return {"FINISHED"}
+
+
+class HIERNEAT_OT_train_cancel(bpy.types.Operator):
+    """Stop training; the best controller so far is kept"""
+
+    bl_idname = "hierneat.train_cancel"
+    bl_label = "Cancel Training"
+    bl_options = {"REGISTER"}
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        return _active is not None and not _active.status.finished
+
+    def execute(self, context: bpy.types.Context) -> set:
+        jobs.cancel_job(_active)
+        context.window_manager.hierneat_job.message = "cancelling: the worker saves the best controller so far"
+        self.report({"INFO"}, "cancelling training; the best controller so far is kept")
+        return {"FINISHED"}
+
+
+class HIERNEAT_OT_train_poll(bpy.types.Operator):
+    """Read the training job's progress (the panel's timer runs this; scripts in background mode may too)"""
+
+    bl_idname = "hierneat.train_poll"
+    bl_label = "Refresh Training Progress"
+    bl_options = {"INTERNAL"}
+
+    def execute(self, context: bpy.types.Context) -> set:
+        st, outcome = check_active_job(context.window_manager)
+        if st is None:
+            return {"CANCELLED"}
+        if outcome is not None:
+            self.report(*outcome)
+        return {"FINISHED"}
+
+
+# ------------------------------------------------------------------ lifetime
+def _stop_all_without_waiting() -> None:
+    for job in jobs.running_jobs():
+        jobs.cancel_job(job)
+
+
+@persistent
+def _on_load_pre(*_args) -> None:
+    """Another file is loaded: its panel cannot follow this job, so stop it (it keeps its controller)."""
+    global _active
+    _stop_all_without_waiting()
+    _active = None
+
+
+CLASSES = (HIERNEAT_AP_preferences, HIERNEAT_PG_job, HIERNEAT_OT_train, HIERNEAT_OT_train_cancel,
+           HIERNEAT_OT_train_poll)
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
+
+
+def register() -> None:
+    _register_classes()
+    bpy.types.WindowManager.hierneat_job = PointerProperty(type=HIERNEAT_PG_job)
+    if _on_load_pre not in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.append(_on_load_pre)
+
+
+def unregister() -> None:
+    global _active
+    _stop_all_without_waiting()          # atexit reaps them; disabling must not hang the UI
+    _active = None
+    if bpy.app.timers.is_registered(_tick):
+        bpy.app.timers.unregister(_tick)
+    while _on_load_pre in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(_on_load_pre)
+    del bpy.types.WindowManager.hierneat_job
+    _unregister_classes()

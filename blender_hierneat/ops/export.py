@@ -58,6 +58,19 @@ FBX_SETTINGS = dict(
     bake_anim_simplify_factor=0.0,
 )
 
+# What older glTF exporters (Blender < 3.6: no export_animation_mode) call "the current action only".
+GLTF_LEGACY_SETTINGS = dict(export_nla_strips=False)
+
+
+def supported_settings(op, settings: dict, legacy: dict = {}) -> dict:
+    """The settings this Blender's exporter knows (Blender 3.4's glTF exporter lacks several);
+    ``legacy`` ones are added where the exporter has them instead."""
+    known = set(op.get_rna_type().properties.keys())
+    out = {k: v for k, v in settings.items() if k in known}
+    out.update({k: v for k, v in legacy.items() if k in known and "export_animation_mode" not in known})
+    return out
+
+
 # The matching import settings (used by the tests, and by users who want the file back).
 FBX_IMPORT_SETTINGS = dict(anim_offset=0.0, automatic_bone_orientation=False, primary_bone_axis="Y",
                            secondary_bone_axis="X", ignore_leaf_bones=False, use_anim=True)
@@ -117,9 +130,11 @@ def export_animation(context: bpy.types.Context, arm_obj: bpy.types.Object, file
     try:
         with selected_only(context, character_objects(context, arm_obj)):
             if fmt == "GLB":
-                result = bpy.ops.export_scene.gltf(filepath=tmp, **GLTF_SETTINGS)
+                op = bpy.ops.export_scene.gltf
+                result = op(filepath=tmp, **supported_settings(op, GLTF_SETTINGS, GLTF_LEGACY_SETTINGS))
             else:
-                result = bpy.ops.export_scene.fbx(filepath=tmp, **FBX_SETTINGS)
+                op = bpy.ops.export_scene.fbx
+                result = op(filepath=tmp, **supported_settings(op, FBX_SETTINGS))
         if "FINISHED" not in result or not os.path.isfile(tmp):
             raise RigError(f"Blender's {fmt} exporter did not finish (see the console)")
         os.replace(tmp, path)

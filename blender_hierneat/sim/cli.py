@@ -150,8 +150,11 @@ def cmd_train(args) -> int:
     from .train import Cancelled, Trainer, TrainSettings, install_stop_handlers
     from .events import EventLog
 
+    if args.address and args.backend != "ray":
+        raise ValueError("--address needs --backend ray")
     spec = _load_rig(args.rig)
     events = EventLog(args.events, progress=None if not args.quiet else False)
+    evaluator = None
     try:
         if args.resume and os.path.exists(os.path.join(args.resume, "checkpoint.json")):
             trainer = Trainer.resume(spec, args.resume, workers=args.workers, events=events)
@@ -169,6 +172,19 @@ def cmd_train(args) -> int:
                 settings.generations = {m: args.generations for m in settings.modules}
             settings.validate()
             trainer = Trainer(spec, settings, workers=args.workers, events=events, checkpoint_dir=args.resume)
+        if args.backend == "ray":  # Ray is imported only here, never by the rest of the package
+            from .ray_backend import RayBackendError, RayEvaluator
+
+            try:
+                evaluator = RayEvaluator(trainer.spec, trainer.sim, trainer.layout, address=args.address,
+                                         num_workers=args.workers or None, chunk_size=args.chunk_size)
+            except RayBackendError as exc:
+                events.emit("error", message=str(exc))
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            evaluator.cancel = trainer.cancel_requested
+            trainer.evaluator = evaluator
+            print(f"ray backend: {evaluator.num_workers} workers", file=sys.stderr)
         install_stop_handlers(trainer, watch_stdin=args.watch_stdin)
         try:
             ctl = trainer.run()
@@ -191,6 +207,8 @@ def cmd_train(args) -> int:
         events.emit("error", message=f"{type(exc).__name__}: {exc}")
         raise
     finally:
+        if evaluator is not None:
+            evaluator.close()
         events.close()
 
 
@@ -265,7 +283,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed_arg, default=1)
     p.add_argument("--population", type=_positive_int, default=150)
     p.add_argument("--generations", type=_positive_int, help="generations per module (default: per-module budget)")
-    p.add_argument("--workers", type=int, default=0, help="simulation threads (0: all cores)")
+    p.add_argument("--workers", type=int, default=0,
+                   help="simulation threads (0: all cores); with --backend ray: Ray actors (0: one per cluster CPU)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="evaluate here (local) or on a Ray cluster (needs blender_hierneat[cluster])")
+    p.add_argument("--address", help="with --backend ray: 'auto' or HOST:PORT of a 'ray start' cluster "
+                                     "(default: start a private cluster on 127.0.0.1)")
+    p.add_argument("--chunk-size", type=_positive_int, help="with --backend ray: genomes per task "
+                                                           "(default: population / workers)")
     p.add_argument("--events", help="append job events (JSON lines) here")
     p.add_argument("--resume", metavar="DIR", help="checkpoint folder: written every generation; resumed if present")
     p.add_argument("--settings", help="JSON file of TrainSettings overrides (tasks, NEAT, budgets)")

@@ -25,7 +25,10 @@ _CONTROLLERS: dict[str, tuple[tuple, Controller]] = {}
 
 def load_controller(path: str) -> Controller:
     """``Controller.load``, cached by path, size and modification time (the panel asks on every redraw)."""
-    st = os.stat(path)
+    try:
+        st = os.stat(path)
+    except OSError:
+        return Controller.load(path)          # raises the loader's own clear error
     key = (st.st_size, st.st_mtime_ns)
     hit = _CONTROLLERS.get(path)
     if hit is not None and hit[0] == key:

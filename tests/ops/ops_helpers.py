@@ -250,3 +250,88 @@ def activate(obj):
     if obj is not None:
         obj.select_set(True)
     bpy.context.view_layer.objects.active = obj
+
+
+# ---------------------------------------------------------------- training and files
+TINY_SETTINGS = {"final_candidates": 2, "final_episodes": 2}
+
+
+def tiny_settings_file(folder) -> str:
+    """A --settings JSON for tiny, fast runs: a 2 s standing task, 2 final candidates x 2 episodes."""
+    import json
+
+    from blender_hierneat.sim.tasks import default_task
+
+    path = os.path.join(str(folder), "tiny_settings.json")
+    data = {**TINY_SETTINGS, "tasks": {"standing": {**default_task("standing").to_dict(), "seconds": 2.0}}}
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(data, fh)
+    return path
+
+
+def train_controller_cli(folder, modules="posing,standing,reaching", generations=1, population=12) -> str:
+    """A controller made by the training CLI (plain Python, this interpreter) on the default rig."""
+    import subprocess
+
+    out = os.path.join(str(folder), "controller.json")
+    cmd = [sys.executable, "-m", "blender_hierneat.sim", "train", "--rig", DEFAULT_RIG, "--modules", modules,
+           "--population", str(population), "--generations", str(generations), "--workers", "1",
+           "--settings", tiny_settings_file(folder), "--out", out, "--quiet"]
+    run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "PYTHONPATH": ROOT})
+    assert run.returncode == 0 and os.path.isfile(out), run.stderr[-3000:]
+    return out
+
+
+def process_gone(pid: int) -> bool:
+    """True when no process ``pid`` runs (a zombie waiting for a reaper counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat", encoding="utf-8") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except (OSError, IndexError):
+        return not os.path.exists(f"/proc/{pid}")
+
+
+GLTF_VALIDATOR = "gltf-validator@2.0.0-dev.3.10"
+NODE_DIR = os.environ.get("HIERNEAT_NODE_DIR", os.path.expanduser("~/.cache/blender_hierneat/node"))
+GLTF_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "gltf_validate.js")
+
+
+def validate_glb(path) -> dict:
+    """The Khronos glTF validator's report on ``path`` (npm gltf-validator, installed into NODE_DIR if missing)."""
+    import json
+    import shutil
+    import subprocess
+
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.fail("node and npm are needed for the glTF validator (Debian: apt-get install nodejs npm)")
+    modules = os.path.join(NODE_DIR, "node_modules")
+    if not os.path.isfile(os.path.join(modules, "gltf-validator", "package.json")):
+        os.makedirs(NODE_DIR, exist_ok=True)
+        subprocess.run(["npm", "install", "--no-audit", "--no-fund", "--prefix", NODE_DIR, GLTF_VALIDATOR],
+                       check=True, capture_output=True, text=True, timeout=300)
+    out = subprocess.run(["node", GLTF_SCRIPT, str(path)], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "NODE_PATH": modules})
+    assert out.returncode in (0, 1), out.stderr
+    return json.loads(out.stdout)
+
+
+def glb_animation(path) -> dict:
+    """From a GLB's JSON chunk: {"animations": n, "channels": n, "keys": sorted set of sampler input counts}."""
+    import json
+    import struct
+
+    data = open(path, "rb").read()
+    assert data[:4] == b"glTF", "not a GLB file"
+    length, kind = struct.unpack_from("<I4s", data, 12)
+    assert kind == b"JSON"
+    doc = json.loads(data[20:20 + length])
+    anims = doc.get("animations", [])
+    keys = sorted({doc["accessors"][s["input"]]["count"] for a in anims for s in a["samplers"]})
+    return {"animations": len(anims), "channels": sum(len(a["channels"]) for a in anims), "keys": keys}

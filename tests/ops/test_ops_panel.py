@@ -34,6 +34,10 @@ class RecordingLayout:
     def label(self, *, text="", icon="NONE"):
         self.log.append(("label", text))
 
+    def progress(self, *, factor=0.0, type="BAR", text=""):
+        assert 0.0 <= factor <= 1.0
+        self.log.append(("progress", text))
+
     def prop(self, data, name, **kw):
         assert name in data.bl_rna.properties.keys(), f"{data} has no property {name!r}"
         self.log.append(("prop", name))
@@ -63,3 +67,49 @@ def test_sections_draw(with_armature):
     assert len(roles) == 8
     for cls in panel.CLASSES:
         assert cls.bl_category == "HierNEAT" and cls.bl_space_type == "VIEW_3D" and cls.bl_region_type == "UI"
+
+
+@pytest.mark.parametrize("state", ["IDLE", "RUNNING", "DONE", "CANCELLED", "FAILED"])
+def test_training_section_draws_in_every_state(state):
+    job = bpy.context.window_manager.hierneat_job
+    job.state, job.module, job.module_index, job.module_count = state, "standing", 1, 3
+    job.generation, job.generations, job.best, job.fitness_max = 4, 25, 123.4, 600.0
+    job.progress, job.elapsed, job.remaining = 0.3, 75.0, 190.0
+    job.message = "training failed: boom" if state == "FAILED" else ""
+    job.controller = "/x/controller.json" if state in ("DONE", "CANCELLED") else ""
+    log = []
+    panel.draw_training(RecordingLayout(log), bpy.context)
+    ops = [x[1] for x in log if x[0] == "operator"]
+    assert ops == (["hierneat.train_cancel"] if state == "RUNNING" else ["hierneat.train"])
+    labels = [x[1] for x in log if x[0] == "label"]
+    props = [x[1] for x in log if x[0] == "prop"]
+    assert {"train_posing", "train_standing", "train_reaching", "mode", "population", "generations", "seed"} <= set(props)
+    if state == "IDLE":
+        assert not any(x[0] == "progress" for x in log)
+        return
+    assert ("progress", "30%") in log
+    assert "Module standing (2/3)" in labels and "Generation 4/25" in labels and "Best fitness 123.4 of 600" in labels
+    assert ("Elapsed 1:15, about 3:10 left" if state == "RUNNING" else "Elapsed 1:15") in labels
+    if state == "FAILED":
+        assert "training failed: boom" in labels
+
+
+def test_playback_section_shows_only_the_controllers_modules(tmp_path):
+    from ops_helpers import train_controller_cli
+
+    pb = bpy.context.scene.hierneat.playback
+    pb.controller_path = train_controller_cli(tmp_path, modules="posing,standing")
+    log = []
+    panel.draw_playback(RecordingLayout(log), bpy.context)
+    props = [x[1] for x in log if x[0] == "prop"]
+    assert "use_posing" in props and "use_standing" in props and "use_reaching" not in props
+    assert {"pushes", "reach", "reach_target", "seed", "controller_path"} <= set(props)
+    pb.source = "TRAJECTORY"
+    log = []
+    panel.draw_playback(RecordingLayout(log), bpy.context)
+    assert "trajectory_path" in [x[1] for x in log if x[0] == "prop"]
+
+
+def test_format_seconds():
+    assert [panel.format_seconds(s) for s in (0, 59.6, 61, 3600, 3725)] == ["0:00", "1:00", "1:01", "1:00:00",
+                                                                         "1:02:05"]

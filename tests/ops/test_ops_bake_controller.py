@@ -1,0 +1,161 @@
+"""hierneat.bake from a controller: module toggles, pushes, an animated reach target, the frame range."""
+
+import numpy as np
+import pytest
+
+from ops_helpers import BPY_REASON, train_controller_cli
+
+bpy = pytest.importorskip("bpy", reason=BPY_REASON)
+from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
+
+from blender_hierneat.ops import playback as playback_mod  # noqa: E402
+from blender_hierneat.ops.props import enabled_modules  # noqa: E402
+from blender_hierneat.sim import playback as sim_playback  # noqa: E402
+from blender_hierneat.sim.trajectory import Trajectory  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def controller(tmp_path_factory):
+    return train_controller_cli(tmp_path_factory.mktemp("ctl"))
+
+
+def _fcurves(obj):
+    action = obj.animation_data.action
+    if bpy.app.version >= (4, 4, 0):
+        from bpy_extras import anim_utils
+
+        return list(anim_utils.action_get_channelbag_for_slot(action, obj.animation_data.action_slot).fcurves)
+    return list(action.fcurves)
+
+
+def _scene(frames=(1, 60), fps=30):
+    assert bpy.ops.hierneat.add_humanoid() == {"FINISHED"}
+    arm = bpy.context.active_object
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = frames
+    scene.render.fps, scene.render.fps_base = fps, 1.0
+    return arm, scene
+
+
+def _animated_empty(scene, start, end, a=(0.25, -0.45, 1.25), b=(0.45, -0.3, 1.45)):
+    empty = bpy.data.objects.new("Target", None)
+    scene.collection.objects.link(empty)
+    empty.location = a
+    empty.keyframe_insert("location", frame=start)
+    empty.location = b
+    empty.keyframe_insert("location", frame=end)
+    for fc in (empty.animation_data.action.fcurves if bpy.app.version < (4, 4, 0) else
+               _fcurves(empty)):
+        for k in fc.keyframe_points:
+            k.interpolation = "LINEAR"
+    return empty
+
+
+def _poses(arm, scene):
+    out = []
+    for f in range(scene.frame_start, scene.frame_end + 1):
+        scene.frame_set(f)
+        out.append([np.array(arm.matrix_world @ pb.matrix) for pb in arm.pose.bones])
+    return np.array(out)
+
+
+def _activate(obj):
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+
+
+def test_bake_from_controller_keys_the_frame_range_and_toggles_change_the_motion(controller, tmp_path):
+    arm, scene = _scene()
+    target = _animated_empty(scene, 1, 60)
+    _activate(arm)
+    pb = scene.hierneat.playback
+    pb.controller_path = controller
+    pb.pushes, pb.reach, pb.reach_target, pb.seed = True, True, target, 4
+    saved = tmp_path / "traj.json"
+    assert bpy.ops.hierneat.bake(save_trajectory=str(saved)) == {"FINISHED"}
+    curves = _fcurves(arm)
+    bones = {fc.data_path.split('"')[1] for fc in curves}
+    assert bones == {b.name for b in arm.data.bones}
+    for fc in curves:
+        assert [round(k.co[0]) for k in fc.keyframe_points] == list(range(1, 61)), fc.data_path
+    traj = Trajectory.load(str(saved))
+    assert traj.fps == 30 and traj.frame_count >= 60
+    assert any(e["type"] == "push" for e in traj.events)
+    all_on = _poses(arm, scene)
+    assert np.abs(all_on[-1] - all_on[0]).max() > 1e-3             # it moves
+
+    pb.use_standing = False
+    assert bpy.ops.hierneat.bake() == {"FINISHED"}
+    assert len([a for a in bpy.data.actions if a.get("hierneat_baked")]) == 1   # the earlier bake was replaced
+    no_standing = _poses(arm, scene)
+    assert np.abs(no_standing - all_on).max() > 1e-3
+    pb.use_standing, pb.pushes = True, False
+    assert bpy.ops.hierneat.bake() == {"FINISHED"}
+    assert np.abs(_poses(arm, scene) - all_on).max() > 1e-3          # pushes off: another motion
+    pb.pushes = True
+    assert bpy.ops.hierneat.bake() == {"FINISHED"}
+    assert np.abs(_poses(arm, scene) - all_on).max() < 1e-6          # same settings: same motion
+
+
+def test_the_reach_target_follows_the_animated_empty_at_the_control_rate(controller, monkeypatch):
+    arm, scene = _scene(frames=(1, 25), fps=24)
+    target = _animated_empty(scene, 1, 25, a=(0.0, -0.4, 1.2), b=(0.48, -0.4, 1.2))
+    _activate(arm)
+    pb = scene.hierneat.playback
+    pb.controller_path, pb.reach, pb.reach_target = controller, True, target
+    pb.use_posing = False
+    seen = {}
+    real_play = sim_playback.play
+
+    def spy(ctl, **kw):
+        seen.update(kw)
+        return real_play(ctl, **kw)
+
+    monkeypatch.setattr(sim_playback, "play", spy)
+    scene.frame_set(7)
+    assert bpy.ops.hierneat.bake() == {"FINISHED"}
+    assert scene.frame_current == 7                                   # restored after sampling
+    steps = int(np.ceil(25 * 50 / 24))
+    tw = seen["target_world"]
+    assert tw.shape == (steps, 3) and seen["seconds"] == pytest.approx(steps / 50)
+    assert seen["enabled"] == ["standing", "reaching"] and seen["reach"] and seen["fps"] == 24
+    t = np.arange(steps) / 50.0                                       # control step k starts at k/50 s
+    x = np.clip(t * 24 / 24 * 0.48, 0, 0.48)                          # 0.48 m over 24 frames = 1 s
+    assert np.allclose(tw[:, 0], x, atol=1e-6) and np.allclose(tw[:, 1:], [-0.4, 1.2], atol=1e-6)
+    # a moved armature: the target is taken relative to it
+    arm.location = (2.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    assert bpy.ops.hierneat.bake() == {"FINISHED"}
+    assert np.allclose(seen["target_world"][:, 0], x - 2.0, atol=1e-6)
+
+
+def test_control_steps_cover_every_frame():
+    for frames, fps in ((60, 30), (25, 24), (250, 24), (1, 60), (100, 29.97)):
+        seconds, steps = playback_mod.control_steps(frames, fps, 50.0)
+        assert steps == round(seconds * 50)
+        assert int(np.floor(steps / 50 * fps + 1e-9)) >= frames
+
+
+def test_toggles_map_onto_the_controllers_modules():
+    pb = bpy.context.scene.hierneat.playback
+    pb.use_posing, pb.use_standing, pb.use_reaching = True, False, True
+    assert enabled_modules(pb, ["posing", "standing", "reaching"]) == ["posing", "reaching"]
+    assert enabled_modules(pb, ["baseline_reaching"]) == ["baseline_reaching"]
+    pb.use_reaching = False
+    assert enabled_modules(pb, ["baseline_reaching"]) == []
+
+
+def test_bad_controller_files_are_clear(tmp_path):
+    _scene()
+    pb = bpy.context.scene.hierneat.playback
+    (tmp_path / "bad.json").write_text('{"format": "hierneat-controller/9"}')
+    with pytest.raises(RuntimeError, match="unsupported controller format"):
+        bpy.ops.hierneat.bake(controller=str(tmp_path / "bad.json"))
+    with pytest.raises(RuntimeError, match="cannot read controller"):
+        bpy.ops.hierneat.bake(controller=str(tmp_path / "missing.json"))
+    pb.controller_path = "//ctl.json"
+    with pytest.raises(RuntimeError, match="not saved yet"):
+        bpy.ops.hierneat.bake()
+    assert len(bpy.data.actions) == 0

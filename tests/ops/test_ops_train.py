@@ -1,0 +1,236 @@
+"""hierneat.train: a worker subprocess followed through poll_job (the panel timer's path), cancel,
+failures reported, and no process left behind however Blender ends."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from ops_helpers import BPY_REASON, ROOT, process_gone, tiny_settings_file
+
+bpy = pytest.importorskip("bpy", reason=BPY_REASON)
+from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
+
+from blender_hierneat.ops import jobs, panel, training  # noqa: E402
+from blender_hierneat.sim.controller import Controller  # noqa: E402
+from blender_hierneat.sim.events import read_events  # noqa: E402
+from test_ops_panel import RecordingLayout  # noqa: E402
+
+
+@pytest.fixture
+def settings(tmp_path):
+    return tiny_settings_file(tmp_path)
+
+
+def _humanoid(modules=("posing", "standing"), population=12, generations=1):
+    assert bpy.ops.hierneat.add_humanoid() == {"FINISHED"}
+    tr = bpy.context.scene.hierneat.training
+    for m in ("posing", "standing", "reaching"):
+        setattr(tr, f"train_{m}", m in modules)
+    tr.population, tr.generations, tr.seed = population, generations, 3
+    return bpy.context.active_object
+
+
+def _poll_until_finished(timeout=120.0, through_operator=True):
+    """What the panel's timer does, in a loop: the operator (reports) or check_active_job."""
+    seen = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if through_operator:
+            bpy.ops.hierneat.train_poll()
+        else:
+            training.check_active_job()
+        job = training.active_job()
+        seen.append((job.status.state, job.status.module, job.status.generation))
+        if job.status.finished:
+            return job, seen
+        time.sleep(0.2)
+    raise AssertionError(f"training did not finish in {timeout} s: {seen[-3:]}")
+
+
+def test_train_writes_events_and_a_controller_the_panel_adopts(tmp_path, settings):
+    _humanoid()
+    t0 = time.monotonic()
+    assert bpy.ops.hierneat.train(settings_path=settings, workers=1, folder=str(tmp_path / "jobs")) == {"FINISHED"}
+    assert time.monotonic() - t0 < 3.0                   # returns at once; the worker trains
+    job = training.active_job()
+    assert os.path.dirname(job.folder) == str(tmp_path / "jobs") and os.path.isfile(job.rig_path)
+    assert "--watch-stdin" in job.command and job.process.stdin is not None
+    assert not bpy.ops.hierneat.train.poll()              # one job at a time
+    state = bpy.context.window_manager.hierneat_job
+    assert state.state == "RUNNING" and state.pid == job.pid
+    job, seen = _poll_until_finished()
+    assert job.status.state == jobs.DONE, job.status.message
+    assert ("RUNNING", "standing", 1) in seen or any(s[1] == "standing" for s in seen)
+    # the panel state: finished, full bar, a best fitness, the controller
+    assert state.state == "DONE" and state.progress == pytest.approx(1.0)
+    assert state.module == "standing" and state.generation == 1 == state.generations
+    assert state.best == state.best and state.fitness_max > 0           # not NaN
+    ctl = Controller.load(job.controller_path)
+    assert ctl.module_names() == ["posing", "standing"]
+    assert bpy.path.abspath(bpy.context.scene.hierneat.playback.controller_path) == job.controller_path
+    events, _ = read_events(job.events_path)
+    kinds = [e["type"] for e in events]
+    assert kinds[0] == "start" and kinds[-1] == "done" and kinds.count("generation") == 2
+    assert process_gone(job.pid)
+    with pytest.raises(ProcessLookupError):
+        os.kill(job.pid, 0)
+    log = []
+    panel.draw_training(RecordingLayout(log), bpy.context)
+    labels = " | ".join(x[1] for x in log if x[0] == "label")
+    assert "Generation 1/1" in labels and "Best fitness" in labels and "Elapsed" in labels
+    assert ("progress", "100%") in log
+
+
+def test_cancel_keeps_the_best_controller_and_leaves_no_process(tmp_path, settings):
+    _humanoid(modules=("posing",), generations=200)
+    assert bpy.ops.hierneat.train(settings_path=settings, workers=1, folder=str(tmp_path)) == {"FINISHED"}
+    job = training.active_job()
+    deadline = time.monotonic() + 60
+    while job.status.generation < 1 and time.monotonic() < deadline:   # one generation done
+        training.check_active_job()
+        time.sleep(0.2)
+    assert job.status.generation >= 1 and job.status.state == jobs.RUNNING
+    assert 0 < job.status.progress < 0.05 and job.status.remaining is not None
+    assert bpy.ops.hierneat.train_cancel() == {"FINISHED"}
+    job, _ = _poll_until_finished(timeout=60)
+    assert job.status.state == jobs.CANCELLED and job.status.exit_code == 130
+    assert job.status.controller == job.controller_path
+    assert Controller.load(job.controller_path).module_names() == ["posing"]
+    assert bpy.context.window_manager.hierneat_job.state == "CANCELLED"
+    assert bpy.path.abspath(bpy.context.scene.hierneat.playback.controller_path) == job.controller_path
+    with pytest.raises(ProcessLookupError):
+        os.kill(job.pid, 0)
+    assert bpy.ops.hierneat.train.poll()                  # a new job may start
+
+
+def test_a_failing_worker_reaches_the_report_and_the_panel(tmp_path):
+    _humanoid()
+    bad = tmp_path / "bad_settings.json"
+    bad.write_text(json.dumps({"no_such_setting": 1}))
+    assert bpy.ops.hierneat.train(settings_path=str(bad), workers=1, folder=str(tmp_path)) == {"FINISHED"}
+    deadline = time.monotonic() + 60
+    with pytest.raises(RuntimeError, match="training failed: ValueError: unknown train setting.*no_such_setting"):
+        while time.monotonic() < deadline:
+            bpy.ops.hierneat.train_poll()
+            time.sleep(0.2)
+    state = bpy.context.window_manager.hierneat_job
+    assert state.state == "FAILED" and "no_such_setting" in state.message and state.controller == ""
+    log = []
+    panel.draw_training(RecordingLayout(log), bpy.context)
+    assert any("no_such_setting" in x[1] for x in log if x[0] == "label")
+    assert process_gone(training.active_job().pid)
+
+
+def test_a_worker_that_dies_without_an_event_is_reported_with_its_output(tmp_path, settings):
+    fake = tmp_path / "fake_python"
+    fake.write_text("#!/bin/sh\necho 'ModuleNotFoundError: No module named mujoco' >&2\nexit 3\n")
+    fake.chmod(0o755)
+    _humanoid()
+    assert bpy.ops.hierneat.train(settings_path=settings, interpreter=str(fake), folder=str(tmp_path)) == {"FINISHED"}
+    with pytest.raises(RuntimeError, match="exited with code 3: ModuleNotFoundError: No module named mujoco"):
+        _poll_until_finished(timeout=30)
+
+
+def test_start_errors_are_reported_at_once(tmp_path, settings):
+    with pytest.raises(RuntimeError, match="no armature"):
+        bpy.ops.hierneat.train(folder=str(tmp_path))
+    _humanoid(modules=())
+    with pytest.raises(RuntimeError, match="no module to evolve"):
+        bpy.ops.hierneat.train(folder=str(tmp_path))
+    bpy.context.scene.hierneat.training.train_posing = True
+    with pytest.raises(RuntimeError, match="does not exist"):
+        bpy.ops.hierneat.train(interpreter=str(tmp_path / "nope"), folder=str(tmp_path))
+    assert training.active_job() is None or training.active_job().status.finished
+
+
+def test_default_interpreter_is_blenders_python_or_one_like_it(tmp_path):
+    assert training.default_interpreter() == sys.executable or \
+        os.path.samefile(training.default_interpreter(), sys.executable)
+    # a Blender on the system Python reports a python3.x on PATH: the one under sys.prefix wins
+    prefix = tmp_path / "usr"
+    (prefix / "bin").mkdir(parents=True)
+    own = prefix / "bin" / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    own.write_text("#!/bin/sh\n")
+    own.chmod(0o755)
+    assert jobs.default_interpreter("/elsewhere/shims/python3.11", str(prefix)) == str(own)
+    # never the Blender binary itself
+    blender = prefix / "bin" / "blender"
+    blender.write_text("")
+    blender.chmod(0o755)
+    assert jobs.default_interpreter(str(blender), str(prefix), str(blender)) == str(own)
+
+
+def test_worker_import_path_has_the_package_parent_and_the_wheels():
+    paths = jobs.import_paths()
+    assert paths[0] == ROOT
+    import mujoco
+    import neat
+
+    for mod in (mujoco, neat):
+        assert os.path.dirname(os.path.dirname(mod.__file__)) in paths
+    assert jobs.WORKER_MODULE == "blender_hierneat.sim"
+
+
+def test_loading_another_file_stops_the_job(tmp_path, settings):
+    _humanoid(modules=("posing",), generations=200)
+    assert bpy.ops.hierneat.train(settings_path=settings, workers=1, folder=str(tmp_path)) == {"FINISHED"}
+    job = training.active_job()
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)        # load_pre
+    assert training.active_job() is None
+    deadline = time.monotonic() + 60
+    while not jobs.poll_job(job).finished and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert job.status.state in (jobs.CANCELLED,), job.status.message
+    assert process_gone(job.pid)
+
+
+PARENT = textwrap.dedent("""
+    import os, signal, sys, time
+    sys.path.insert(0, {root!r})
+    import bpy, blender_hierneat
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    blender_hierneat.register()
+    from blender_hierneat.ops import training
+    bpy.ops.hierneat.add_humanoid()
+    tr = bpy.context.scene.hierneat.training
+    tr.train_standing = tr.train_reaching = False
+    tr.population, tr.generations = 12, 200
+    bpy.ops.hierneat.train(settings_path={settings!r}, workers=1, folder={folder!r})
+    job = training.active_job()
+    print("WORKER", job.pid, job.folder, flush=True)
+    while job.status.generation < 1:
+        training.check_active_job()
+        time.sleep(0.1)
+    if {how!r} == "kill":
+        os.kill(os.getpid(), signal.SIGKILL)      # Blender crashes or is killed: no handler runs
+    sys.exit(0)                                   # Blender quits: atexit
+""")
+
+
+@pytest.mark.parametrize("how", ["kill", "exit"])
+def test_no_worker_outlives_blender(tmp_path, settings, how):
+    script = tmp_path / "parent.py"
+    script.write_text(PARENT.format(root=ROOT, settings=settings, folder=str(tmp_path), how=how))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=180, env=env)
+    line = next((x for x in run.stdout.splitlines() if x.startswith("WORKER ")), None)
+    assert line, run.stdout[-2000:] + run.stderr[-2000:]
+    _, pid, folder = line.split(" ", 2)
+    pid = int(pid)
+    if how == "kill":
+        assert run.returncode == -signal.SIGKILL
+        deadline = time.monotonic() + 60             # the worker sees its stdin close and stops itself
+        while not process_gone(pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+    else:
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert process_gone(pid)                         # after exit: atexit waited for it
+    events, _ = read_events(os.path.join(folder, "events.jsonl"))
+    assert events[-1]["type"] == "cancelled" and events[-1]["controller"]
+    assert Controller.load(events[-1]["controller"]).module_names() == ["posing"]

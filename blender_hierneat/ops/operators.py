@@ -22,7 +22,7 @@ from ..sim.neat_genome import ControllerError
 from . import bake as bake_mod
 from . import export as export_mod
 from . import playback as playback_mod
-from .props import enabled_modules, import_options
+from .props import BLEND_RELATIVE, enabled_modules, import_options
 from .rig_create import build_armature
 from .rig_extract import extract_rigspec, find_armature
 
@@ -73,7 +73,7 @@ class HIERNEAT_OT_add_humanoid(bpy.types.Operator):
     bl_label = "Add Humanoid"
     bl_options = {"REGISTER", "UNDO"}
 
-    filepath: StringProperty(name="Rig File", subtype="FILE_PATH", default="",
+    filepath: StringProperty(name="Rig File", subtype="FILE_PATH", default="", options=BLEND_RELATIVE,
                              description="RigSpec JSON; empty: the scene's rig file, else the default humanoid")
 
     def execute(self, context: bpy.types.Context) -> set[str]:
@@ -149,12 +149,12 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
     bl_label = "Bake"
     bl_options = {"REGISTER", "UNDO"}
 
-    filepath: StringProperty(name="Trajectory", subtype="FILE_PATH", default="",
+    filepath: StringProperty(name="Trajectory", subtype="FILE_PATH", default="", options=BLEND_RELATIVE,
                              description="Trajectory JSON to bake as it is; empty: the panel's source")
-    controller: StringProperty(name="Controller", subtype="FILE_PATH", default="",
+    controller: StringProperty(name="Controller", subtype="FILE_PATH", default="", options=BLEND_RELATIVE,
                                description="Controller JSON to simulate; empty: the panel's controller")
     save_trajectory: StringProperty(name="Save Trajectory", subtype="FILE_PATH", default="",
-                                    options={"SKIP_SAVE"},
+                                    options={"SKIP_SAVE"} | BLEND_RELATIVE,
                                     description="Also write the simulated trajectory here (JSON)")
 
     def execute(self, context: bpy.types.Context) -> set[str]:

@@ -20,6 +20,9 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 from ..sim.armature_import import ImportOptions
 from ..sim.rig import ROLE_NAMES
 
+# Blender 5.0 warns when a '//' path is stored in a path property without this option (older ones lack it).
+BLEND_RELATIVE = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (5, 0, 0) else set()
+
 ROLE_LABELS = {
     "pelvis": "Pelvis (root)",
     "head": "Head",
@@ -48,7 +51,7 @@ class HIERNEAT_PG_rig(bpy.types.PropertyGroup):
     rig_file: StringProperty(
         name="Rig File",
         description="RigSpec JSON for Add Humanoid; empty: the default 16-body humanoid",
-        subtype="FILE_PATH",
+        subtype="FILE_PATH", options=BLEND_RELATIVE,
         default="",
     )
     deform_only: BoolProperty(
@@ -75,7 +78,7 @@ class HIERNEAT_PG_rig(bpy.types.PropertyGroup):
     mjcf_path: StringProperty(
         name="MJCF File",
         description="Where Export MJCF writes (.xml: MuJoCo model, .json: RigSpec)",
-        subtype="FILE_PATH",
+        subtype="FILE_PATH", options=BLEND_RELATIVE,
         default="//character.xml",
     )
 
@@ -121,7 +124,7 @@ class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
     controller_path: StringProperty(
         name="Controller",
         description="Controller JSON to play; set by training when it ends",
-        subtype="FILE_PATH",
+        subtype="FILE_PATH", options=BLEND_RELATIVE,
         default="",
     )
     use_posing: BoolProperty(name="Posing", default=True, description="Posing module on during playback")
@@ -140,7 +143,7 @@ class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
     trajectory_path: StringProperty(
         name="Trajectory",
         description="Trajectory JSON (hierneat-trajectory/1) to bake",
-        subtype="FILE_PATH",
+        subtype="FILE_PATH", options=BLEND_RELATIVE,
         default="",
     )
     export_format: EnumProperty(
@@ -152,7 +155,7 @@ class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
     export_path: StringProperty(
         name="Export File",
         description="Where Export Animation writes",
-        subtype="FILE_PATH",
+        subtype="FILE_PATH", options=BLEND_RELATIVE,
         default="//character.glb",
     )
 

@@ -30,7 +30,7 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty,
 from ..sim.neat_genome import ControllerError
 from ..sim.rig import RigError
 from . import jobs
-from .props import import_options
+from .props import BLEND_RELATIVE, import_options
 from .rig_extract import extract_rigspec, find_armature
 
 ADDON = __package__.rpartition(".")[0]      # "blender_hierneat" or "bl_ext.<repo>.blender_hierneat"
@@ -207,7 +207,8 @@ class HIERNEAT_OT_train(bpy.types.Operator):
                                 description="Python for the worker; empty: the add-on preference")
     workers: IntProperty(name="Workers", default=0, min=0, options={"HIDDEN", "SKIP_SAVE"},
                          description="Simulation threads; 0: the add-on preference")
-    settings_path: StringProperty(name="Settings", default="", subtype="FILE_PATH", options={"HIDDEN", "SKIP_SAVE"},
+    settings_path: StringProperty(name="Settings", default="", subtype="FILE_PATH",
+                                  options={"HIDDEN", "SKIP_SAVE"} | BLEND_RELATIVE,
                                   description="JSON file of TrainSettings overrides (tasks, NEAT, budgets)")
     folder: StringProperty(name="Job Folder", default="", subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"},
                            description="Parent folder of the job folder; empty: //hierneat_jobs, or a temporary "

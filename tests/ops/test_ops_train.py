@@ -229,7 +229,9 @@ def test_no_worker_outlives_blender(tmp_path, settings, how):
         while not process_gone(pid) and time.monotonic() < deadline:
             time.sleep(0.2)
     else:
-        assert run.returncode == 0, run.stderr[-2000:]
+        # bpy 4.2 as a module may crash in its own teardown, after the atexit handlers have run
+        ok = (0,) if bpy.app.version >= (4, 4, 0) else (0, -signal.SIGSEGV)
+        assert run.returncode in ok, run.stderr[-2000:]
     assert process_gone(pid)                         # after exit: atexit waited for it
     events, _ = read_events(os.path.join(folder, "events.jsonl"))
     assert events[-1]["type"] == "cancelled" and events[-1]["controller"]

@@ -144,5 +144,5 @@ def test_layout_inputs_do_not_change_when_the_character_turns(cm):
         rows.append(ib(d.qpos[None], d.qvel[None], d.sensordata[None], np.array([1.0]), target[None])[0])
     for r in rows[1:]:
         np.testing.assert_allclose(r, rows[0], atol=1e-9)
-    np.testing.assert_allclose(rows[0][layout.index("target:x"):layout.index("target:z") + 1], [0.1, -0.4, 0.05],
+    np.testing.assert_allclose(rows[0][layout.index("target:x"):layout.index("target:z") + 1], [0.2, -0.8, 0.1],
                                atol=1e-9)

@@ -12,9 +12,9 @@ Inputs (all float64, roughly unit scale):
   foot_height:left|right    foot origin height above its rest height (m) * 5
   contact:left|right        1 if the foot or its toes touch the ground, else 0
   reach                     1 while the reaching FSM is in its "reach" phase, else 0
-  target:x|y|z              reach target minus the right shoulder, heading frame (m),
+  target:x|y|z              reach target minus the right shoulder, heading frame (m) * 2,
                             0 outside the reach phase
-  hand_error:x|y|z          reach target minus the right hand, heading frame (m),
+  hand_error:x|y|z          reach target minus the right hand, heading frame (m) * 5,
                             0 outside the reach phase
 Outputs: one per DoF, ``target:<dof>``: the raw network sum, an offset from the
 rest angle; the PD target is ``clip(rest + output, range)``.
@@ -36,6 +36,8 @@ ANGVEL_SCALE = 0.2
 COM_VEL_SCALE = 0.5
 FOOT_HEIGHT_SCALE = 5.0
 CONTACT_NEWTONS = 5.0
+TARGET_SCALE = 2.0
+HAND_ERROR_SCALE = 5.0
 CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z", "hand_error:x", "hand_error:y", "hand_error:z")
 
 
@@ -151,9 +153,9 @@ class InputBuilder:
         out[:, k + 16] = reach
         target = np.asarray(target, float)
         rel = to_heading(c, sn, target - sensordata[:, s["shoulder_pos"]])
-        out[:, k + 17:k + 20] = rel * reach[:, None]
+        out[:, k + 17:k + 20] = rel * (reach * TARGET_SCALE)[:, None]
         err = to_heading(c, sn, target - sensordata[:, s["hand_pos"]])
-        out[:, k + 20:k + 23] = err * reach[:, None]
+        out[:, k + 20:k + 23] = err * (reach * HAND_ERROR_SCALE)[:, None]
         return out
 
 

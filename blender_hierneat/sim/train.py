@@ -54,6 +54,8 @@ TRAINING_NEAT = {
     "weight_init_stdev": 0.1, "weight_mutate_rate": 0.03, "weight_mutate_power": 0.3, "weight_replace_rate": 0.0,
     "bias_init_stdev": 0.1, "bias_mutate_rate": 0.1, "bias_mutate_power": 0.2,
     "conn_add_prob": 0.1, "node_add_prob": 0.02,
+    "conn_delete_prob": 0.0, "node_delete_prob": 0.01,   # deleting a seed connection stranded a joint (measured)
+    "enabled_mutate_rate": 0.0,   # random disabling (and crossover's bias to keep it) switched off 85% of the seeds
     "initial_connection": "partial_direct 0.02",
 }
 

@@ -187,7 +187,7 @@ def train(pkg, args) -> str:
          settings_path=os.path.abspath(args.settings) if args.settings else "",
          folder=os.path.abspath(args.jobs_dir) if args.jobs_dir else "")
     job = training.active_job()
-    print(f"training: worker pid {job.pid}, job folder {job.folder}", flush=True)
+    print(f"training: worker pid {job.pid}, interpreter {job.command[0]}, job folder {job.folder}", flush=True)
     try:
         while True:
             st, outcome = training.check_active_job()

@@ -1,0 +1,81 @@
+"""headless.py with bpy from PyPI: add humanoid -> tiny train -> bake -> save -> export GLB + FBX -> render."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from ops_helpers import BPY_REASON, ROOT, glb_animation, tiny_settings_file, validate_glb
+
+bpy = pytest.importorskip("bpy", reason=BPY_REASON)
+
+HEADLESS = os.path.join(ROOT, "blender_hierneat", "headless.py")
+
+
+def headless(*args, cwd, timeout=300):
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}     # the script finds its package itself
+    return subprocess.run([sys.executable, HEADLESS, *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, cwd=str(cwd), env=env)
+
+
+def test_the_whole_pipeline(tmp_path):
+    out = tmp_path / "out"
+    run = headless("--add-humanoid", "--export-rig", out / "rig.json",
+                   "--train", "--modules", "posing,standing", "--population", 12, "--generations", 1,
+                   "--workers", 1, "--settings", tiny_settings_file(tmp_path), "--jobs-dir", tmp_path / "jobs",
+                   "--bake", "--pushes", "--frames", 1, 48, "--fps", 24,
+                   "--save", out / "scene.blend", "--export", out / "motion.glb", "--export", out / "motion.fbx",
+                   "--render", out / "motion.png", "--render-frames", 3, "--render-size", 120, 180, cwd=tmp_path)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    for name in ("rig.json", "scene.blend", "motion.glb", "motion.fbx", "motion.png"):
+        assert (out / name).stat().st_size > 1000, name
+    lines = run.stdout.splitlines()
+    assert any(x.startswith("training: posing generation 1/1 best") for x in lines)
+    assert any(x.startswith("training: standing generation 1/1 best") and "100%" in x for x in lines)
+    assert any(x.startswith("training finished: posing, standing") for x in lines)
+    report = validate_glb(out / "motion.glb")
+    assert report["issues"]["numErrors"] == 0, report["issues"]["messages"]
+    anim = glb_animation(out / "motion.glb")
+    assert anim["animations"] == 1 and anim["keys"] == [48] and anim["channels"] >= 16
+    assert (out / "motion.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the saved file opens with the action on the armature and the trained controller set
+    check = ("import bpy, sys; sys.path.insert(0, sys.argv[2]); import blender_hierneat; "
+             "blender_hierneat.register(); bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
+             "arm = [o for o in bpy.data.objects if o.type == 'ARMATURE'][0]; "
+             "print('ACTION', arm.animation_data.action.name, bpy.context.scene.frame_end, "
+             "bpy.context.scene.hierneat.playback.controller_path.endswith('controller.json'))")
+    res = subprocess.run([sys.executable, "-c", check, str(out / "scene.blend"), ROOT], capture_output=True,
+                         text=True, timeout=120)
+    assert "ACTION humanoid16_hierneat 48 True" in res.stdout, res.stdout[-2000:] + res.stderr[-2000:]
+
+
+def test_an_existing_blend_and_controller(tmp_path):
+    from ops_helpers import train_controller_cli
+
+    ctl = train_controller_cli(tmp_path, modules="posing,standing,reaching")
+    blend = tmp_path / "scene.blend"
+    run = headless("--add-humanoid", "--save", blend, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    run = headless("--blend", blend, "--controller", ctl, "--bake", "--reach", "--modules-on", "standing,reaching",
+                   "--frames", 1, 30, "--export", tmp_path / "reach.fbx", cwd=tmp_path)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert "modules on: standing, reaching" in run.stdout and (tmp_path / "reach.fbx").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--add-humanoid", "--bake"], "--bake needs a controller"),
+    (["--add-humanoid", "--export", "x.obj"], "must end in .glb or .fbx"),
+    (["--blend", "missing.blend"], "--blend: no file"),
+    (["--bake"], "the scene has no armature"),
+    (["--add-humanoid", "--train", "--modules", "walking"], "unknown module(s) walking"),
+    (["--add-humanoid", "--controller", "nope.json", "--bake"], "--controller: no file"),
+])
+def test_failures_give_one_clear_line_and_a_nonzero_exit(tmp_path, args, message):
+    if args[0] == "--bake":
+        (tmp_path / "empty.blend").write_bytes(b"")
+        args = ["--bake"]
+    run = headless(*args, cwd=tmp_path)
+    assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
+    errors = [x for x in run.stderr.splitlines() if x.startswith("headless: error:")]
+    assert len(errors) == 1 and message in errors[0], run.stderr[-2000:]

@@ -139,7 +139,6 @@ def check_active_job(wm: Optional[bpy.types.WindowManager] = None) -> tuple[Opti
     Returns ``(status or None if there is no job, (report level, message) when it
     has just ended, else None)``. A finished job's controller becomes the scene's
     playback controller."""
-    global _active
     job = _active
     if job is None:
         return None, None

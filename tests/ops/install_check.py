@@ -43,6 +43,27 @@ model = mujoco.MjModel.from_xml_path(xml)
 result["nbody"] = model.nbody
 result["panel"] = bpy.types.Panel.bl_rna_get_subclass_py("HIERNEAT_PT_main") is not None
 
+# training from the installed extension: the worker imports the installed copy and its wheels
+import time  # noqa: E402
+
+training = importlib.import_module("bl_ext.user_default.blender_hierneat.ops.training")
+jobs = importlib.import_module("bl_ext.user_default.blender_hierneat.ops.jobs")
+tr = bpy.context.scene.hierneat.training
+tr.train_standing = tr.train_reaching = False
+tr.population, tr.generations = 12, 1
+result["train"] = sorted(bpy.ops.hierneat.train(workers=1, folder=out_dir))
+job = training.active_job()
+result["worker_module"] = job.command[job.command.index("-m") + 1]
+result["worker_paths"] = jobs.import_paths()
+deadline = time.monotonic() + 120
+while not job.status.finished and time.monotonic() < deadline:
+    training.check_active_job()
+    time.sleep(0.2)
+result["train_state"] = job.status.state
+result["train_message"] = job.status.message
+with open(job.log_path, encoding="utf-8") as fh:
+    result["worker_log"] = fh.read()[-2000:]
+
 import addon_utils  # noqa: E402
 
 addon_utils.disable("bl_ext.user_default.blender_hierneat", default_set=True)

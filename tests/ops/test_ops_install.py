@@ -68,4 +68,10 @@ def test_installed_zip_runs_as_bl_ext_user_default(zips, tmp_path):
     ref = mujoco.MjModel.from_xml_string(build_mjcf(RigSpec.load(os.path.join(ROOT, "rigs", "humanoid16.json"))))
     assert result["nbody"] == ref.nbody                    # the same model as sim builds here
     assert result["panel"] is True
+    # training from the installed extension: the worker runs the installed package with the bundled wheels
+    assert result["train"] == ["FINISHED"]
+    assert result["worker_module"] == "blender_hierneat.sim"
+    assert result["worker_paths"][0] == os.path.join(ext, "user_default")
+    assert os.path.dirname(os.path.dirname(result["mujoco_file"])) in result["worker_paths"]
+    assert result["train_state"] == "DONE", (result["train_message"], result["worker_log"])
     assert result["after_disable"] is False

@@ -11,6 +11,8 @@ With bpy from PyPI (this script opens the file itself)::
 Steps, each optional, run in this order:
 
   --add-humanoid              the default 16-body humanoid (into an empty scene unless a .blend is open)
+  --add-target X Y Z [X Y Z]  an Empty "Target" there (moving to the second point over the frame range),
+                              used as the reach target
   --export-rig R.json|M.xml   the active armature as a RigSpec (.json) or MuJoCo model (.xml)
   --train                     evolve a controller (--modules --population --generations --seed --baseline
                               --workers --settings); the worker runs as a subprocess, progress is printed
@@ -67,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--blend", help="open this .blend first (bpy from PyPI; a Blender binary opens it itself)")
     ap.add_argument("--add-humanoid", action="store_true", help="add the default humanoid")
     ap.add_argument("--rig-file", default="", help="RigSpec JSON for --add-humanoid (default: humanoid16)")
+    ap.add_argument("--add-target", type=float, nargs="+", metavar="X Y Z",
+                    help="add an Empty at X Y Z (world metres); 6 numbers: it moves from the first point to the "
+                         "second over the frame range; it becomes the reach target (implies --reach)")
     ap.add_argument("--armature", help="name of the armature to use (default: the active one, else the only one)")
     ap.add_argument("--export-rig", metavar="PATH", help="write the rig: .json RigSpec or .xml MJCF")
     g = ap.add_argument_group("training")
@@ -133,6 +138,25 @@ def _clean(text: str) -> str:
         if text.startswith(prefix):
             text = text[len(prefix):]
     return " ".join(text.split())
+
+
+def add_target(scene, coords) -> str:
+    """An Empty at ``coords[:3]`` (keyed to move to ``coords[3:]`` over the frame range); returns its name."""
+    import bpy
+
+    if len(coords) not in (3, 6):
+        raise HeadlessError(f"--add-target takes 3 or 6 numbers (X Y Z [X Y Z]), got {len(coords)}")
+    empty = bpy.data.objects.new("Target", None)
+    empty.empty_display_type, empty.empty_display_size = "SPHERE", 0.05
+    scene.collection.objects.link(empty)
+    empty.location = coords[:3]
+    if len(coords) == 6:
+        empty.keyframe_insert("location", frame=scene.frame_start)
+        empty.location = coords[3:]
+        empty.keyframe_insert("location", frame=scene.frame_end)
+    print(f"added Empty {empty.name!r} at {tuple(coords[:3])}" +
+          (f" moving to {tuple(coords[3:])}" if len(coords) == 6 else ""), flush=True)
+    return empty.name
 
 
 def choose_armature(name):
@@ -320,6 +344,8 @@ def run(args) -> int:
     if args.add_humanoid:
         call(bpy.ops.hierneat.add_humanoid, "add humanoid",
              **({"filepath": os.path.abspath(args.rig_file)} if args.rig_file else {}))
+    if args.add_target is not None:
+        args.target_object = add_target(scene, args.add_target)
     needs_arm = args.export_rig or args.train or args.bake or args.export or args.render
     arm = choose_armature(args.armature) if needs_arm else None
     if args.export_rig:

@@ -178,7 +178,7 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
                 what = (f"modules {', '.join(enabled) or 'none (PD only)'}"
                         f"{'; pushes' if pb.pushes else ''}"
                         f"{'; reach target ' + (repr(target.name) if target else 'random') if pb.reach else ''}: "
-                        f"{playback_mod.describe(traj, result)}")
+                        f"{playback_mod.describe(ctl, traj, result)}")
             if self.save_trajectory:
                 traj.save(resolve_path(self.save_trajectory, "trajectory output path"))
             action = bake_mod.bake_trajectory(arm, traj, scene=scene)

@@ -116,11 +116,20 @@ def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Contr
                 pushes=pushes, reach=reach, seed=seed, target_world=target_world)
 
 
-def describe(traj: Trajectory, result) -> str:
-    """One line on what happened in a played episode."""
-    from ..sim.evaluate import FAIL_NAMES
+def fall_frame(spec, traj: Trajectory, head_drop: float = 0.35) -> Optional[int]:
+    """The first trajectory frame whose head is ``head_drop`` m below its height in frame 0 (the
+    tasks' fall rule), or None. Playback runs on after a fall, so the episode result does not say."""
+    from ..sim.trajectory import states_from_trajectory
 
-    code = int(result.failure[0])
+    xpos, _ = states_from_trajectory(spec, traj)
+    head = [b.name for b in spec.bodies].index(spec.roles.head)
+    z = xpos[:, head, 2]
+    low = np.flatnonzero(z < z[0] - head_drop)
+    return int(low[0]) if len(low) else None
+
+
+def describe(ctl: Controller, traj: Trajectory, result) -> str:
+    """One line on what happened in a played episode."""
     pushes = sum(1 for e in traj.events if e.get("type") == "push")
     parts = [f"{traj.frame_count} frames"]
     if pushes:
@@ -128,5 +137,6 @@ def describe(traj: Trajectory, result) -> str:
     errs = list(result.reach_end_errors[0]) if getattr(result, "reach_end_errors", None) else []
     if errs:
         parts.append("reach error " + ", ".join(f"{e * 100:.0f} cm" for e in errs))
-    parts.append(f"episode ended early: {FAIL_NAMES.get(code, code)}" if code else "stayed up")
+    fell = fall_frame(ctl.spec, traj)
+    parts.append(f"fell at {fell / traj.fps:.1f} s" if fell is not None else "stayed up")
     return ", ".join(parts)

@@ -57,10 +57,13 @@ def test_an_existing_blend_and_controller(tmp_path):
     blend = tmp_path / "scene.blend"
     run = headless("--add-humanoid", "--save", blend, cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
-    run = headless("--blend", blend, "--controller", ctl, "--bake", "--reach", "--modules-on", "standing,reaching",
-                   "--frames", 1, 30, "--export", tmp_path / "reach.fbx", cwd=tmp_path)
+    run = headless("--blend", blend, "--frames", 1, 30, "--add-target", -0.3, -0.4, 1.3, -0.15, -0.45, 1.5,
+                   "--controller", ctl, "--bake", "--modules-on", "standing,reaching",
+                   "--export", tmp_path / "reach.fbx", "--render", tmp_path / "reach.png", "--render-frames", 2,
+                   "--render-size", 80, 120, cwd=tmp_path)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-    assert "modules on: standing, reaching" in run.stdout and (tmp_path / "reach.fbx").stat().st_size > 1000
+    assert "modules on: standing, reaching" in run.stdout and "reach target 'Target'" in run.stdout
+    assert (tmp_path / "reach.fbx").stat().st_size > 1000 and (tmp_path / "reach.png").is_file()
 
 
 @pytest.mark.parametrize("args, message", [

@@ -22,7 +22,7 @@ import numpy as np
 
 from .layout import InputBuilder, Layout, heading, targets_from_outputs
 from .mjcf import CompiledModel
-from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fitness_fw
+from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fitness_fw, match_dofs
 
 FAIL_NONE, FAIL_FELL, FAIL_COM, FAIL_POSE, FAIL_DIVERGED = 0, 1, 2, 3, 4
 FAIL_NAMES = {FAIL_NONE: "none", FAIL_FELL: "fell", FAIL_COM: "com", FAIL_POSE: "pose",
@@ -64,9 +64,25 @@ class EpisodeRunner:
         self.rest_head_z = float(rest[s["head_pos"]][2])
         self.rest_com_z = float(rest[s["com"]][2])
         self.rest_feet_z = np.array([rest[s["left_foot_pos"]][2], rest[s["right_foot_pos"]][2]])
-        self.rest_hand_rel = (rest[s["hand_pos"]] - rest[s["shoulder_pos"]]).copy()
+        self._hand_rel: dict = {}
         self.substeps = cm.settings.substeps
         self.control_hz = cm.settings.control_hz
+
+    def rest_hand_rel(self, task: TaskSettings) -> np.ndarray:
+        """Hand minus right shoulder (world, m) in the task's target pose: where "return" goes."""
+        import mujoco
+
+        key = tuple(sorted(task.target_pose.items()))
+        if key not in self._hand_rel:
+            m = self.cm.model
+            d = mujoco.MjData(m)
+            mujoco.mj_resetDataKeyframe(m, d, 0)
+            for i, name in enumerate(self.cm.spec.dof_names):
+                d.qpos[self.cm.dof_qpos[i]] = task.target_pose.get(name, 0.0)
+            mujoco.mj_forward(m, d)
+            s = self.cm.sensor
+            self._hand_rel[key] = (d.sensordata[s["hand_pos"]] - d.sensordata[s["shoulder_pos"]]).copy()
+        return self._hand_rel[key]
 
     def _batch(self, n: int):
         import mujoco.batch
@@ -120,11 +136,12 @@ class EpisodeRunner:
         warn0 = b.warning[:, :, 1].sum(axis=1).copy()
 
         dof_names = cm.spec.dof_names
-        J = task.pose_dofs if task.pose_dofs is not None else dof_names
+        J = match_dofs(cm.spec, task.pose_dofs) if task.pose_dofs is not None else dof_names
         jmask = np.array([d in J for d in dof_names])
         pose_target = np.array([task.target_pose.get(d, 0.0) for d in dof_names])
         pelvis = cm.pelvis_body
         pelvis_forward = self.inputs.pelvis_forward
+        hand_rel = self.rest_hand_rel(task)
 
         reach_world = np.zeros((n, 3))
         reach_end: list[list[float]] = [[] for _ in range(n)]
@@ -173,7 +190,7 @@ class EpisodeRunner:
             feet_z = np.stack([sens[:, s["left_foot_pos"]][:, 2], sens[:, s["right_foot_pos"]][:, 2]], axis=1)
             feet_sq = np.sum((feet_z - self.rest_feet_z) ** 2, axis=1)
             hand = sens[:, s["hand_pos"]]
-            rest_goal = sens[:, s["shoulder_pos"]] + _rotate_z(cos_a, sin_a, np.broadcast_to(self.rest_hand_rel, (n, 3)))
+            rest_goal = sens[:, s["shoulder_pos"]] + _rotate_z(cos_a, sin_a, np.broadcast_to(hand_rel, (n, 3)))
             hand_goal = np.where(reach[:, None], reach_world, rest_goal)
             reach_dist = np.linalg.norm(hand - hand_goal, axis=1)
             torque_sq = np.sum(force * force, axis=1)

@@ -67,7 +67,7 @@ class TaskSettings:
     seconds: float
     weights: dict = field(default_factory=dict)          # objective -> w
     scales: dict = field(default_factory=dict)           # objective -> error that counts as x = 1
-    pose_dofs: Optional[list] = None                     # the set J (None: every DoF)
+    pose_dofs: Optional[list] = None                     # the set J: DoF names/patterns/@groups (None: all)
     target_pose: dict = field(default_factory=dict)      # dof -> target angle (rad); others 0 (rest)
     fall_head_drop: float = 0.35                         # m below the rest head height: failed
     max_com_error: float = 0.30                          # m from the COM target: failed (None: off)
@@ -75,8 +75,8 @@ class TaskSettings:
     pushes: Optional[PushSettings] = None
     reach: Optional[ReachSettings] = None
     # Connections every new genome of this module starts with, weight 0 (so a new module
-    # starts as "change nothing"): pairs of [input name patterns, output name patterns]
-    # (fnmatch, on the layout's names). Evolution tunes and extends them.
+    # starts as "change nothing"): pairs of [input name patterns (fnmatch on the layout's
+    # input names), DoF patterns (see match_dofs)]. Evolution tunes and extends them.
     seed_connections: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
@@ -140,16 +140,67 @@ DEFAULT_SCALES = {
 
 
 BALANCE_INPUTS = ["up:*", "pelvis_angvel:*", "com:*", "com_vel:*"]
-LEG_AND_TRUNK_OUTPUTS = ["target:hip_*", "target:knee_*", "target:ankle_*", "target:abdomen_*", "target:chest_*"]
+LEG_AND_TRUNK_OUTPUTS = ["@legs", "@trunk"]
 REACH_INPUTS = ["reach", "target:?", "hand_error:*"]
-RIGHT_ARM_OUTPUTS = ["target:shoulder_r_*", "target:elbow_r"]
+RIGHT_ARM_OUTPUTS = ["@right_arm"]
+
+
+def dof_groups(spec) -> dict:
+    """Named DoF groups from the rig's roles, so tasks work on any rig:
+    @right_arm (right shoulder down to the right hand), @legs (below the pelvis to
+    the toes), @trunk (above the pelvis up to, not including, the head)."""
+    parent = {b.name: b.parent for b in spec.bodies}
+
+    def chain(top, bottom, include_top=True):
+        names, cur = [], bottom
+        while cur is not None and cur != top:
+            names.append(cur)
+            cur = parent[cur]
+        if cur == top and include_top:
+            names.append(top)
+        return names if cur == top else []
+
+    r = spec.roles
+    bodies = {
+        "right_arm": chain(r.right_shoulder, r.right_hand),
+        "legs": chain(r.pelvis, r.left_toes, False) + chain(r.pelvis, r.right_toes, False)
+        + chain(r.pelvis, r.left_foot, False) + chain(r.pelvis, r.right_foot, False),
+        "trunk": [b for b in chain(r.pelvis, r.head, False) if b != r.head],
+    }
+    return {f"@{k}": sorted({d.name for b in spec.bodies if b.name in set(v) for d in b.dofs})
+            for k, v in bodies.items()}
+
+
+def match_dofs(spec, patterns) -> list:
+    """DoF names matching ``patterns`` (fnmatch on names, or @groups; a leading ! removes
+    what it matches), in model order."""
+    from fnmatch import fnmatch
+
+    groups = dof_groups(spec)
+
+    def one(p):
+        if p.startswith("@"):
+            if p not in groups:
+                raise ValueError(f"unknown DoF group {p!r}; groups are {', '.join(groups)}")
+            return set(groups[p])
+        return {d for d in spec.dof_names if fnmatch(d, p)}
+
+    chosen = set()
+    for p in patterns:
+        if not p.startswith("!"):
+            chosen |= one(p)
+    for p in patterns:
+        if p.startswith("!"):
+            chosen -= one(p[1:])
+    return [d for d in spec.dof_names if d in chosen]
 
 
 def default_task(name: str) -> TaskSettings:
     """The defaults for one module: posing < standing < reaching, each adding objectives.
 
     Seed connections (weight 0): posing, the bias to every joint; standing, the
-    balance sensors to the legs and trunk; reaching, the reach inputs to the right arm."""
+    balance sensors to the legs and trunk; reaching, the reach inputs to the right arm
+    (not the balance seeds again: mutating them made most reaching offspring fall)."""
     if name == "posing":
         return TaskSettings(name="posing", seconds=3.0, weights={"rest_pose": 1.0, "rest_pose_end": 2.0},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
@@ -165,9 +216,9 @@ def default_task(name: str) -> TaskSettings:
                             weights={"rest_pose": 0.5, "rest_pose_end": 0.5, "com": 1.0, "feet": 1.0,
                                      "reach": 3.0, "torque": 0.5},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
-                            pose_dofs=None, reach=ReachSettings(),
-                            seed_connections=[[["bias"], ["*"]], [REACH_INPUTS, RIGHT_ARM_OUTPUTS],
-                                              [BALANCE_INPUTS, LEG_AND_TRUNK_OUTPUTS]])
+                            pose_dofs=["*", "!@right_arm"], reach=ReachSettings(),
+                            seed_connections=[[["bias"], ["*"]], [REACH_INPUTS, RIGHT_ARM_OUTPUTS]])
+    # the reaching arm is free: J (the posed DoFs) leaves it out, as the paper chooses J by task
     raise ValueError(f"unknown task {name!r}; tasks are {', '.join(TASKS)}")
 
 

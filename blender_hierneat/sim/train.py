@@ -38,7 +38,7 @@ from .neat_genome import ControllerError, NeatSettings, make_neat_config
 from .neat_json import genome_from_dict, genome_to_dict, loads_strict
 from .neat_net import compile_networks
 from .rig import RigSpec, atomic_write_text
-from .tasks import TASKS, TaskSettings, default_task, fitness_max, make_schedule
+from .tasks import TASKS, TaskSettings, default_task, fitness_max, make_schedule, match_dofs
 
 CHECKPOINT_FORMAT = "hierneat-checkpoint/1"
 MAX_SEED = 2 ** 31 - 1
@@ -136,12 +136,13 @@ def derive_seed(*parts) -> int:
     return int.from_bytes(h[:4], "little") & MAX_SEED
 
 
-def seed_pairs(layout, task: TaskSettings, allowed_inputs: Sequence[str]) -> list[tuple[int, int]]:
+def seed_pairs(spec: RigSpec, layout, task: TaskSettings, allowed_inputs: Sequence[str]) -> list[tuple[int, int]]:
     """(input key, output key) pairs of the task's seed connections (inputs the module may read)."""
     pairs = []
     for in_pats, out_pats in task.seed_connections:
         ins = [i for i, n in enumerate(layout.inputs) if n in allowed_inputs and any(fnmatch(n, p) for p in in_pats)]
-        outs = [o for o, n in enumerate(layout.outputs) if any(fnmatch(n, p) for p in out_pats)]
+        dofs = set(match_dofs(spec, out_pats))
+        outs = [o for o, d in enumerate(spec.dof_names) if d in dofs]
         pairs += [(-(i + 1), o) for i in ins for o in outs]
     return sorted(set(pairs), key=lambda p: (p[1], -p[0]))
 
@@ -248,7 +249,7 @@ class Trainer:
                 self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
                 if s.seed_connections:
                     add_seed_connections(self.evolution,
-                                         seed_pairs(self.layout, task, task_inputs(self.layout, task.name)))
+                                         seed_pairs(self.spec, self.layout, task, task_inputs(self.layout, task.name)))
             fit = self._fitness_function(stage, task)
             while self.evolution.generation < generations:
                 if self.cancel_requested.is_set():

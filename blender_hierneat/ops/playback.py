@@ -116,16 +116,17 @@ def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Contr
                 pushes=pushes, reach=reach, seed=seed, target_world=target_world)
 
 
-def fall_frame(spec, traj: Trajectory, head_drop: float = 0.35) -> Optional[int]:
-    """The first trajectory frame whose head is ``head_drop`` m below its height in frame 0 (the
-    tasks' fall rule), or None. Playback runs on after a fall, so the episode result does not say."""
-    from ..sim.trajectory import states_from_trajectory
-
-    xpos, _ = states_from_trajectory(spec, traj)
-    head = [b.name for b in spec.bodies].index(spec.roles.head)
-    z = xpos[:, head, 2]
+def fall_time(ctl: Controller, result, head_drop: float = 0.35) -> Optional[float]:
+    """Seconds into the episode when the head first is ``head_drop`` m below its starting height
+    (the tasks' fall rule), or None. Playback runs on after a fall, so its failure code stays 0;
+    this reads the head from the recorded body positions (one per control step)."""
+    rec = getattr(result, "record", None) or {}
+    if "xpos" not in rec or not len(rec["xpos"]):
+        return None
+    head = 1 + [b.name for b in ctl.spec.bodies].index(ctl.spec.roles.head)     # MuJoCo body 0 is the world
+    z = np.asarray(rec["xpos"])[:, 0, head, 2]
     low = np.flatnonzero(z < z[0] - head_drop)
-    return int(low[0]) if len(low) else None
+    return float((low[0] + 1) / ctl.sim.control_hz) if len(low) else None
 
 
 def describe(ctl: Controller, traj: Trajectory, result) -> str:
@@ -136,7 +137,8 @@ def describe(ctl: Controller, traj: Trajectory, result) -> str:
         parts.append(f"{pushes} push(es)")
     errs = list(result.reach_end_errors[0]) if getattr(result, "reach_end_errors", None) else []
     if errs:
-        parts.append("reach error " + ", ".join(f"{e * 100:.0f} cm" for e in errs))
-    fell = fall_frame(ctl.spec, traj)
-    parts.append(f"fell at {fell / traj.fps:.1f} s" if fell is not None else "stayed up")
+        parts.append(f"reach error {np.median(errs) * 100:.0f} cm" +
+                     (f" (median of {len(errs)} reaches)" if len(errs) > 1 else ""))
+    fell = fall_time(ctl, result)
+    parts.append(f"fell at {fell:.1f} s" if fell is not None else "stayed up")
     return ", ".join(parts)

@@ -131,7 +131,7 @@ def check_zip(path: str, platform: str, wheels: list[str]) -> None:
     bad = [n for n in names if any(f in n for f in FORBIDDEN_IN_ZIP)]
     if bad:
         raise BuildError(f"{path} contains files that must stay out: {', '.join(bad[:5])}")
-    for required in ("blender_manifest.toml", "__init__.py", "ops/__init__.py", "sim/__init__.py",
+    for required in ("blender_manifest.toml", "__init__.py", "ops/__init__.py", "sim/__init__.py", "headless.py",
                      "rigs/humanoid16.json"):
         if required not in names:
             raise BuildError(f"{path} lacks {required}")

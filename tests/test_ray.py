@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -106,17 +107,19 @@ def test_same_controller_bytes_from_local_and_ray(spec, local_run, ev):
     assert t.run().to_json() == local_json
 
 
-@pytest.mark.parametrize("chunk", [5, 12])
-def test_evaluate_is_local_fitness_bitwise_in_any_chunking(local_run, ev, chunk):
+@pytest.mark.parametrize("chunk,wire", [(1, "network"), (5, "network"), (11, "genome")])
+def test_evaluate_is_local_fitness_bitwise_in_any_chunking_and_wire_form(local_run, ev, chunk, wire):
     _, calls = local_run
-    ev.chunk_size = chunk
+    ev.chunk_size, ev.wire = chunk, wire
     try:
         for frozen, genomes, task, seeds, want in calls:
             got = ev.evaluate(frozen, genomes, task, seeds)
             assert got.tobytes() == want.tobytes()
-            assert ev.last_stats["chunks"] == -(-len(genomes) // chunk)
+            spans = ev._chunks(genomes)
+            assert ev.last_stats["chunks"] == len(spans)
+            assert len(genomes) < 2 or all(b - a >= 2 for a, b in spans)
     finally:
-        ev.chunk_size = None
+        ev.chunk_size, ev.wire = None, "network"
     # frozen modules went to each actor once, then were cached
     assert ev.last_stats["module_bytes_out"] == 0
 
@@ -192,4 +195,8 @@ def test_cli_ray_backend_writes_the_same_controller_and_stops_its_cluster(tmp_pa
         outs[backend] = out.read_bytes()
     assert outs["local"] == outs["ray"]
     assert "ray backend: 2 workers" in r.stderr
-    assert _raylets() == before          # the CLI shut down the cluster it started
+    for _ in range(50):                  # the CLI shut down the cluster it started
+        if _raylets() == before:
+            break
+        time.sleep(0.2)
+    assert _raylets() == before

@@ -15,10 +15,15 @@ Design (DESIGN.md section 7):
   same at any thread count). The actor evaluates with :func:`.train.local_fitness`
   on a :class:`.train.Trainer` built exactly as the driver's, so there is one
   evaluation code path.
-* **Genomes travel in chunks** as compact JSON text of ``genome_to_dict`` dicts
-  (never pickled genomes), validated on arrival by ``genome_from_dict``. A
-  genome's fitness does not depend on its batch-mates (bitwise), so chunks may
-  go to any worker in any order.
+* **Genomes travel in chunks** as compact JSON text, never pickled. By default
+  (``wire="network"``) a genome is sent as what its network reads: its key,
+  hidden nodes ``[key, bias, response, activation, aggregation]`` and enabled
+  connections ``[in, out, weight]`` (floats round-trip exactly through JSON;
+  ``compile_networks`` validates them on arrival). ``wire="genome"`` sends full
+  ``genome_to_dict`` dicts, validated by ``genome_from_dict``: 5x the bytes and
+  about 4x the encoding time on the driver, which is serial work (measured:
+  docs/scaling.md). A genome's fitness does not depend on its batch-mates
+  (bitwise), so chunks may go to any worker in any order.
 * **Frozen modules** are sent to each actor once, cached there by the SHA-256 of
   their JSON; tasks travel as ``TaskSettings`` dicts.
 * **Lost workers**: a chunk whose actor dies (process killed, node lost) is put
@@ -54,6 +59,7 @@ import os
 import socket
 import threading
 import time
+from types import SimpleNamespace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -100,6 +106,26 @@ def _versions() -> dict:
             "neat-python": getattr(neat, "__version__", "?"), "sim_sources": sim_source_hash()}
 
 
+WIRE_FORMS = ("network", "genome")
+
+
+def network_form(genome, n_outputs: int) -> list:
+    """[key, hidden nodes, enabled connections]: everything ``compile_networks`` reads of a genome."""
+    return [int(genome.key),
+            [[int(k), float(n.bias), float(n.response), n.activation, n.aggregation]
+             for k, n in genome.nodes.items() if k >= n_outputs],
+            [[int(a), int(b), float(c.weight)] for (a, b), c in genome.connections.items() if c.enabled]]
+
+
+def from_network_form(v) -> SimpleNamespace:
+    """A read-only genome view (key, nodes, connections) from :func:`network_form`."""
+    key, nodes, conns = v
+    return SimpleNamespace(
+        key=key,
+        nodes={k: SimpleNamespace(bias=b, response=r, activation=a, aggregation=g) for k, b, r, a, g in nodes},
+        connections={(a, b): SimpleNamespace(weight=w, enabled=True) for a, b, w in conns})
+
+
 def module_payload(module, config) -> tuple[str, bytes]:
     """(sha256, JSON bytes) of a frozen Module: name, task dict, inputs, genome dict."""
     from .neat_json import genome_to_dict
@@ -131,7 +157,8 @@ class _Worker:
         return {"pid": os.getpid(), "host": socket.gethostname(), "versions": _versions(),
                 "mjcf_sha256": mjcf_hash(self.owner.xml), "layout": self.owner.layout.to_dict()}
 
-    def evaluate(self, frozen: list, new_modules: dict, chunk: bytes, task: dict, seeds: list) -> dict:
+    def evaluate(self, frozen: list, new_modules: dict, chunk: bytes, task: dict, seeds: list,
+                 wire: str = "network") -> dict:
         from .controller import Module
         from .neat_json import genome_from_dict, loads_strict
         from .tasks import TaskSettings
@@ -148,7 +175,11 @@ class _Worker:
         if missing:
             raise RayBackendError(f"worker {os.getpid()} lacks frozen module(s) {missing}")
         self.modules = {h: self.modules[h] for h in frozen}      # drop modules no longer used
-        genomes = [genome_from_dict(d, self.config) for d in loads_strict(chunk.decode())]
+        items = loads_strict(chunk.decode())
+        if wire == "network":
+            genomes = [from_network_form(v) for v in items]
+        else:
+            genomes = [genome_from_dict(d, self.config) for d in items]
         t1 = time.perf_counter()
         fit = local_fitness(self.owner, [self.modules[h] for h in frozen], genomes,
                             TaskSettings.from_dict(task), seeds)
@@ -183,12 +214,14 @@ class RayEvaluator:
     num_cpus: CPUs of a local cluster started here (default os.cpu_count()).
     max_attempts: actors a chunk may take down before the run fails.
     stall_timeout: seconds without any result or ready worker before giving up.
+    max_in_flight: chunks queued on one actor at a time.
+    wire: "network" (default) or "genome": how genomes travel (see the module docstring).
     """
 
     def __init__(self, spec, sim_settings, layout, *, address: Optional[str] = None,
                  num_workers: Optional[int] = None, chunk_size: Optional[int] = None, nthread: int = 1,
                  num_cpus: Optional[int] = None, max_attempts: int = 3, stall_timeout: float = 600.0,
-                 max_in_flight: int = 2):
+                 max_in_flight: int = 2, wire: str = "network"):
         from .controller import mjcf_hash
         from .mjcf import build_mjcf
         from .neat_genome import NeatSettings, make_neat_config
@@ -199,6 +232,9 @@ class RayEvaluator:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         if nthread < 1:
             raise ValueError(f"nthread must be >= 1, got {nthread}")
+        if wire not in WIRE_FORMS:
+            raise ValueError(f"wire must be one of {WIRE_FORMS}, got {wire!r}")
+        self.wire = wire
         self.spec, self.sim, self.layout = spec, sim_settings, layout
         self.chunk_size = chunk_size
         self.nthread = int(nthread)
@@ -334,9 +370,21 @@ class RayEvaluator:
         return hit[2], hit[3]
 
     def _chunks(self, genomes: list) -> list[tuple[int, int]]:
+        """Contiguous spans, never of one genome when there are more (see below).
+
+        The local evaluator's rest-pose error sums ``(theta - target)**2`` over DoFs with
+        ``np.sum(axis=1)`` on a fancy-indexed, hence non-contiguous, array: sequentially for
+        a batch of two or more, pairwise for a batch of one, which can differ in the last
+        bit (measured: 2 of 116 genomes). Chunks of two or more reproduce a local batch of
+        two or more bit for bit; a lone genome is evaluated alone either way."""
         n = len(genomes)
         size = self.chunk_size or math.ceil(n / self.num_workers)
-        return [(a, min(a + size, n)) for a in range(0, n, size)]
+        if n >= 2:
+            size = max(size, 2)
+        spans = [(a, min(a + size, n)) for a in range(0, n, size)]
+        if len(spans) > 1 and spans[-1][1] - spans[-1][0] == 1:
+            spans[-2:] = [(spans[-2][0], n)]
+        return spans
 
     def evaluate(self, frozen_modules: Sequence, genomes: list, task, seeds: Sequence[int]) -> np.ndarray:
         """Mean fitness per genome (with the frozen modules), one episode per seed: = local_fitness."""
@@ -352,7 +400,11 @@ class RayEvaluator:
         hashes = [h for h, _ in frozen]
         bodies = dict(frozen)
         spans = self._chunks(genomes)
-        payloads = [_dumps([genome_to_dict(g, self.config) for g in genomes[a:b]]) for a, b in spans]
+        if self.wire == "network":
+            no = self.layout.n_outputs
+            payloads = [_dumps([network_form(g, no) for g in genomes[a:b]]) for a, b in spans]
+        else:
+            payloads = [_dumps([genome_to_dict(g, self.config) for g in genomes[a:b]]) for a, b in spans]
         task_d = task.to_dict()
         seeds = [int(s) for s in seeds]
         t_ser = time.perf_counter() - t_start
@@ -374,7 +426,7 @@ class RayEvaluator:
                     c = queue.popleft()
                     new = {h: bodies[h] for h in hashes if h not in s.known}
                     stats["module_bytes_out"] += sum(len(b) for b in new.values())
-                    ref = s.actor.evaluate.remote(hashes, new, payloads[c], task_d, seeds)
+                    ref = s.actor.evaluate.remote(hashes, new, payloads[c], task_d, seeds, self.wire)
                     s.known = set(hashes)           # actor calls run in submission order
                     s.in_flight.add(ref)
                     in_flight[ref] = (c, s)

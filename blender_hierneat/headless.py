@@ -299,7 +299,7 @@ def export(path: str, arm) -> None:
 def main(argv=None) -> int:
     _fix_sys_path()
     try:
-        import bpy
+        importlib.import_module("bpy")
     except ImportError:
         print("headless: error: bpy is not importable: run this through Blender "
               "(blender -b --python headless.py -- ...) or pip install bpy", file=sys.stderr)

@@ -128,7 +128,12 @@ def _adopt_controller(path: str) -> None:
     scene = scene or bpy.context.scene
     if scene is None or not hasattr(scene, "hierneat"):
         return
-    rel = bpy.path.relpath(path) if bpy.data.filepath else path
+    rel = path
+    if bpy.data.filepath:
+        try:
+            rel = bpy.path.relpath(path)       # '//hierneat_jobs/...' moves with the .blend
+        except ValueError:                     # another drive (Windows)
+            rel = path
     scene.hierneat.playback.controller_path = rel
     scene.hierneat.playback.source = "CONTROLLER"
 

@@ -75,9 +75,6 @@ def test_an_existing_blend_and_controller(tmp_path):
     (["--add-humanoid", "--controller", "nope.json", "--bake"], "--controller: no file"),
 ])
 def test_failures_give_one_clear_line_and_a_nonzero_exit(tmp_path, args, message):
-    if args[0] == "--bake":
-        (tmp_path / "empty.blend").write_bytes(b"")
-        args = ["--bake"]
     run = headless(*args, cwd=tmp_path)
     assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
     errors = [x for x in run.stderr.splitlines() if x.startswith("headless: error:")]

@@ -99,3 +99,40 @@ def test_task_settings_round_trip_and_validation():
         TaskSettings.from_dict({**default_task("standing").to_dict(), "pushes": {"force_min": 1.0, "nonsense": 2}})
     with pytest.raises(ValueError, match="unknown task setting.*colour"):
         TaskSettings.from_dict({**t.to_dict(), "colour": "red"})
+
+
+def test_dof_groups_follow_the_roles():
+    from blender_hierneat.sim.rig import RigSpec
+    from blender_hierneat.sim.tasks import dof_groups, match_dofs
+    from conftest import DEFAULT_RIG
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    g = dof_groups(spec)
+    assert g["@right_arm"] == ["elbow_r", "shoulder_r_x", "shoulder_r_y", "shoulder_r_z"]
+    assert "knee_l" in g["@legs"] and "toes_r" in g["@legs"] and "abdomen_x" not in g["@legs"]
+    assert set(g["@trunk"]) == {f"{b}_{a}" for b in ("abdomen", "chest") for a in "xyz"}
+    J = match_dofs(spec, ["*", "!@right_arm"])
+    assert len(J) == 31 - 4 and "elbow_l" in J and "elbow_r" not in J
+    assert match_dofs(spec, ["knee_*"]) == ["knee_l", "knee_r"]
+    with pytest.raises(ValueError, match="unknown DoF group"):
+        match_dofs(spec, ["@tail"])
+
+
+def test_seed_connections_start_every_genome_at_zero():
+    from blender_hierneat.sim.controller import task_inputs
+    from blender_hierneat.sim.layout import make_layout
+    from blender_hierneat.sim.rig import RigSpec
+    from blender_hierneat.sim.train import seed_pairs
+    from conftest import DEFAULT_RIG
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    layout = make_layout(spec.dof_names)
+    reach = seed_pairs(spec, layout, default_task("reaching"), task_inputs(layout, "reaching"))
+    arm = {spec.dof_names.index(d) for d in ("elbow_r", "shoulder_r_x", "shoulder_r_y", "shoulder_r_z")}
+    non_bias = [(i, o) for i, o in reach if i != -1]
+    assert {o for _, o in non_bias} == arm
+    assert {layout.inputs[-i - 1] for i, _ in non_bias} == {"reach", "target:x", "target:y", "target:z",
+                                                           "hand_error:x", "hand_error:y", "hand_error:z"}
+    stand = seed_pairs(spec, layout, default_task("standing"), task_inputs(layout, "standing"))
+    # posing and standing never read the reach inputs
+    assert not any(layout.inputs[-i - 1].startswith(("reach", "target:", "hand_error")) for i, _ in stand)

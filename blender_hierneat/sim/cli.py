@@ -281,8 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="controller JSON to write")
     p.add_argument("--baseline", action="store_true", help="evolve the last module's task from scratch in one network")
     p.add_argument("--seed", type=_seed_arg, default=1)
-    p.add_argument("--population", type=_positive_int, default=150)
-    p.add_argument("--generations", type=_positive_int, help="generations per module (default: per-module budget)")
+    p.add_argument("--population", type=_positive_int, default=100)
+    p.add_argument("--generations", type=_positive_int, help="generations per module (default: posing 30, standing 50, reaching 80)")
     p.add_argument("--workers", type=int, default=0,
                    help="simulation threads (0: all cores); with --backend ray: Ray actors (0: one per cluster CPU)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",

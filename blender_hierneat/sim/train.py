@@ -67,8 +67,8 @@ class TrainSettings:
     modules: list = field(default_factory=lambda: ["posing", "standing", "reaching"])
     baseline: bool = False
     seed: int = 1
-    population: int = 150
-    generations: dict = field(default_factory=lambda: {"posing": 15, "standing": 25, "reaching": 40})
+    population: int = 100
+    generations: dict = field(default_factory=lambda: {"posing": 30, "standing": 50, "reaching": 80})
     episodes: int = 1                 # episodes per individual per generation (averaged)
     final_candidates: int = 8         # top genomes re-evaluated at the end of a module
     final_episodes: int = 6           # held-out episodes for that choice

@@ -35,6 +35,7 @@ CANCEL_GRACE_SECONDS = 40.0     # the worker checkpoints within one evaluation b
 _WINDOWS = sys.platform == "win32"
 
 RUNNING, DONE, CANCELLED, FAILED = "RUNNING", "DONE", "CANCELLED", "FAILED"
+JOB_FORMAT = "hierneat-job/1"
 
 
 @dataclass
@@ -240,6 +241,14 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
     stages = request.stages()
     cmd = worker_command(interpreter, folder, request)
     log_path = os.path.join(folder, "worker.log")
+    request_path = os.path.join(folder, "job.json")
+    if not os.path.exists(request_path):           # what resume_job starts again
+        import json
+        from dataclasses import asdict
+
+        from ..sim.rig import atomic_write_text
+
+        atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": asdict(request)}, indent=1))
     kw: dict = {}
     if _WINDOWS:
         kw["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
@@ -254,6 +263,38 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
     job.status.module = job.stages[0][0]
     job.status.generations = job.stages[0][1]
     _JOBS.append(job)
+    return job
+
+
+def can_resume(folder: str) -> bool:
+    """Whether ``folder`` is a stopped job that :func:`resume_job` can continue."""
+    return bool(folder) and os.path.isfile(os.path.join(folder, "job.json")) and \
+        os.path.isfile(os.path.join(folder, "ck", "checkpoint.json")) and \
+        not any(j.folder == folder and j.process.poll() is None for j in _JOBS)
+
+
+def resume_job(folder: str, interpreter: str, workers: Optional[int] = None,
+               paths: Optional[Sequence[str]] = None) -> Job:
+    """Start a stopped job's worker again on its folder: the training CLI continues from ``ck/``
+    (same rig, same settings, same result as an uninterrupted run). Its status starts where the
+    earlier events left it."""
+    import json
+
+    if not can_resume(folder):
+        raise OSError(f"{folder} is not a stopped job with a checkpoint (job.json and ck/checkpoint.json)")
+    with open(os.path.join(folder, "job.json"), encoding="utf-8") as fh:
+        data = json.load(fh)
+    if not isinstance(data, dict) or data.get("format") != JOB_FORMAT:
+        raise ValueError(f"{folder}/job.json is not a {JOB_FORMAT} file")
+    request = TrainRequest(**data["request"])
+    if workers is not None:
+        request.workers = workers
+    job = start_job(folder, request, interpreter, paths)
+    if os.path.exists(job.events_path):              # where the earlier run got to
+        events, job.offset = read_events(job.events_path, 0)
+        for ev in events:
+            if ev.get("type") not in ("done", "cancelled", "error"):
+                _apply_event(job, ev)
     return job
 
 

@@ -14,6 +14,7 @@ import os
 import bpy
 
 from ..sim.rig import ROLE_NAMES
+from .jobs import can_resume
 from .props import MODULES
 
 
@@ -92,7 +93,11 @@ def draw_training(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
     if running:
         layout.operator("hierneat.train_cancel", icon="CANCEL")
     else:
-        layout.operator("hierneat.train", icon="PLAY")
+        row = layout.row(align=True)
+        row.operator("hierneat.train", icon="PLAY")
+        if job.state in ("CANCELLED", "FAILED") and can_resume(job.folder):
+            op = row.operator("hierneat.train", text="Resume", icon="FILE_REFRESH")
+            op.resume = job.folder
     if job.state == "IDLE":
         return
     box = layout.box()

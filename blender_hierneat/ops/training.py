@@ -217,6 +217,9 @@ class HIERNEAT_OT_train(bpy.types.Operator):
     folder: StringProperty(name="Job Folder", default="", subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"},
                            description="Parent folder of the job folder; empty: //hierneat_jobs, or a temporary "
                                        "folder for an unsaved file")
+    resume: StringProperty(name="Resume", default="", subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"},
+                           description="Continue this stopped job (its folder) from its checkpoint, "
+                                       "with its own rig and settings")
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
@@ -227,6 +230,8 @@ class HIERNEAT_OT_train(bpy.types.Operator):
 
     def execute(self, context: bpy.types.Context) -> set:
         global _active, _active_scene
+        if self.resume:
+            return self._resume(context)
         try:
             tr = context.scene.hierneat.training
             modules = tr.modules()
@@ -258,6 +263,22 @@ class HIERNEAT_OT_train(bpy.types.Operator):
         mode = "baseline" if request.baseline else "hierarchical"
         self.report({"INFO"}, f"training {', '.join(modules)} ({mode}, population {request.population}) "
                               f"in {folder}, worker pid {job.pid}")
+        return {"FINISHED"}
+
+    def _resume(self, context: bpy.types.Context) -> set:
+        global _active, _active_scene
+        try:
+            interpreter, workers = job_preferences(context)
+            folder = os.path.abspath(bpy.path.abspath(self.resume))
+            job = jobs.resume_job(folder, self.interpreter or interpreter, self.workers or workers)
+        except (ControllerError, ValueError, OSError, KeyError, TypeError) as exc:
+            self.report({"ERROR"}, f"cannot resume: {exc}")
+            return {"CANCELLED"}
+        _active, _active_scene = job, context.scene.name
+        _sync(context.window_manager, job, job.status)
+        _start_timer()
+        self.report({"INFO"}, f"resuming {folder} at {job.status.module} generation {job.status.generation}, "
+                              f"worker pid {job.pid}")
         return {"FINISHED"}
 
 

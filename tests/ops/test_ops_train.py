@@ -109,6 +109,33 @@ def test_cancel_keeps_the_best_controller_and_leaves_no_process(tmp_path, settin
     assert bpy.ops.hierneat.train.poll()                  # a new job may start
 
 
+def test_resume_continues_a_cancelled_job_to_the_end(tmp_path, settings):
+    _humanoid(modules=("posing",), generations=6)
+    assert bpy.ops.hierneat.train(settings_path=settings, workers=1, folder=str(tmp_path)) == {"FINISHED"}
+    job = training.active_job()
+    while job.status.generation < 1:
+        training.check_active_job()
+        time.sleep(0.1)
+    bpy.ops.hierneat.train_cancel()
+    job, _ = _poll_until_finished(timeout=60)
+    assert job.status.state == jobs.CANCELLED and jobs.can_resume(job.folder)
+    log = []
+    panel.draw_training(RecordingLayout(log), bpy.context)
+    assert [x[1] for x in log if x[0] == "operator"] == ["hierneat.train", "hierneat.train"]     # Start, Resume
+    done_before = job.status.generation
+    assert bpy.ops.hierneat.train(resume=job.folder) == {"FINISHED"}
+    resumed = training.active_job()
+    assert resumed is not job and resumed.folder == job.folder
+    assert resumed.status.state == jobs.RUNNING and resumed.status.generation == done_before
+    resumed, _ = _poll_until_finished(timeout=120)
+    assert resumed.status.state == jobs.DONE, resumed.status.message
+    gens = [e["generation"] for e in read_events(resumed.events_path)[0] if e["type"] == "generation"]
+    assert gens == list(range(6))                                    # each generation once, in order
+    assert Controller.load(resumed.controller_path).module_names() == ["posing"]
+    with pytest.raises(RuntimeError, match="cannot resume"):
+        bpy.ops.hierneat.train(resume=str(tmp_path / "nothing"))
+
+
 def test_a_failing_worker_reaches_the_report_and_the_panel(tmp_path):
     _humanoid()
     bad = tmp_path / "bad_settings.json"

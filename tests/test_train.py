@@ -257,3 +257,13 @@ def test_cli_sigterm_writes_checkpoint_and_best_so_far(tmp_path):
     assert (tmp_path / "ck" / "checkpoint.json").exists()
     evs, _ = read_events(str(events))
     assert evs[-1]["type"] == "cancelled"
+
+
+def test_row_sums_do_not_depend_on_the_batch():
+    from blender_hierneat.sim.evaluate import row_sums
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(7, 31)) * 10.0 ** rng.integers(-8, 8, size=(7, 31))
+    together = row_sums(a)
+    for i in range(len(a)):
+        assert row_sums(a[i:i + 1])[0].tobytes() == together[i].tobytes()

@@ -43,6 +43,15 @@ class EpisodeResult:
     record: Optional[dict] = None                           # playback: arrays per control step
 
 
+def row_sums(a: np.ndarray) -> np.ndarray:
+    """Sum of each row of (B, n), added left to right: the same bits whatever B is
+    (numpy's ``sum(axis=1)`` is pairwise for B = 1 and sequential for B > 1)."""
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        out += a[:, j]
+    return out
+
+
 def _rotate_z(cos_a, sin_a, v):
     """Rotate heading-frame vectors v (B, 3) into the world by yaw (cos_a, sin_a) (B,)."""
     x = cos_a * v[:, 0] - sin_a * v[:, 1]
@@ -182,18 +191,18 @@ class EpisodeRunner:
             # per-step errors, for the live individuals
             theta = qpos[:, cm.dof_qpos]
             d = (theta - pose_target) * jmask
-            pose_sq = np.sum(d * d, axis=1)
+            pose_sq = row_sums(d * d)
             com = sens[:, s["com"]]
             feet_mid = 0.5 * (sens[:, s["left_foot_pos"]] + sens[:, s["right_foot_pos"]])
             com_target = np.concatenate([feet_mid[:, :2], np.full((n, 1), self.rest_com_z)], axis=1)
-            com_sq = np.sum((com - com_target) ** 2, axis=1)
+            com_sq = row_sums((com - com_target) ** 2)
             feet_z = np.stack([sens[:, s["left_foot_pos"]][:, 2], sens[:, s["right_foot_pos"]][:, 2]], axis=1)
-            feet_sq = np.sum((feet_z - self.rest_feet_z) ** 2, axis=1)
+            feet_sq = row_sums((feet_z - self.rest_feet_z) ** 2)
             hand = sens[:, s["hand_pos"]]
             rest_goal = sens[:, s["shoulder_pos"]] + _rotate_z(cos_a, sin_a, np.broadcast_to(hand_rel, (n, 3)))
             hand_goal = np.where(reach[:, None], reach_world, rest_goal)
             reach_dist = np.linalg.norm(hand - hand_goal, axis=1)
-            torque_sq = np.sum(force * force, axis=1)
+            torque_sq = row_sums(force * force)
             ending = reach & ((phases[:, k + 1] != PHASE_REACH) if k + 1 < K else True) & alive
             for i in np.flatnonzero(ending):
                 reach_end[i].append(float(reach_dist[i]))

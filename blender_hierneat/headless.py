@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     g = ap.add_argument_group("training")
     g.add_argument("--train", action="store_true", help="evolve a controller")
     g.add_argument("--modules", default="posing,standing,reaching", help="modules to evolve, in order")
-    g.add_argument("--population", type=int, default=150)
+    g.add_argument("--population", type=int, default=100)
     g.add_argument("--generations", type=int, default=0, help="per module; 0: the default budgets")
     g.add_argument("--seed", type=int, default=1)
     g.add_argument("--baseline", action="store_true", help="one network for the last module's task")

@@ -44,7 +44,7 @@ class TrainRequest:
 
     modules: list
     baseline: bool = False
-    population: int = 150
+    population: int = 100
     generations: int = 0            # per module; 0: the trainer's per-module budgets
     seed: int = 1
     workers: int = 0                # simulation threads; 0: all cores

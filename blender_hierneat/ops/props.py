@@ -101,11 +101,10 @@ class HIERNEAT_PG_training(bpy.types.PropertyGroup):
                ("BASELINE", "Baseline", "The last module's task from scratch in one network (for comparison)")),
         default="HIERARCHICAL",
     )
-    population: IntProperty(name="Population", default=150, min=4, soft_max=500,
+    population: IntProperty(name="Population", default=100, min=4, soft_max=500,
                             description="Genomes per generation")
     generations: IntProperty(name="Generations", default=0, min=0, soft_max=500,
-                             description="Generations per module; 0: the default budgets "
-                                         "(posing 15, standing 25, reaching 40)")
+                             description="Generations per module; 0: the trainer's per-module budgets")
     seed: IntProperty(name="Seed", default=1, min=0, description="Same seed and settings: same controller")
 
     def modules(self) -> list[str]:

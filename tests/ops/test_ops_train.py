@@ -164,6 +164,17 @@ def test_a_worker_that_dies_without_an_event_is_reported_with_its_output(tmp_pat
         _poll_until_finished(timeout=30)
 
 
+def test_panel_defaults_are_the_trainers():
+    from blender_hierneat.sim.train import TrainSettings
+
+    tr = bpy.context.scene.hierneat.training
+    default = TrainSettings()
+    assert tr.population == default.population == jobs.TrainRequest(modules=["posing"]).population
+    assert (tr.seed, tr.mode, tr.generations) == (default.seed, "HIERARCHICAL", 0)
+    assert tr.modules() == default.modules
+    assert jobs.TrainRequest(modules=list(default.modules)).stages() == default.stages()
+
+
 def test_start_errors_are_reported_at_once(tmp_path, settings):
     with pytest.raises(RuntimeError, match="no armature"):
         bpy.ops.hierneat.train(folder=str(tmp_path))

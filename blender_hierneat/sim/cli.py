@@ -13,20 +13,12 @@ import os
 import sys
 from typing import Optional
 
-DEFAULT_RIG = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
-                           "rigs", "humanoid16.json")
-
-
-def _default_rig() -> str:
-    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    packaged = os.path.join(here, "rigs", "humanoid16.json")  # inside a built extension
-    return packaged if os.path.exists(packaged) else DEFAULT_RIG
-
-
 def _load_rig(path: Optional[str]):
     from .rig import RigSpec
 
-    return RigSpec.load(path or _default_rig())
+    from .rig_files import find_rig
+
+    return RigSpec.load(path or find_rig())
 
 
 def cmd_mjcf(args) -> int:
@@ -160,11 +152,16 @@ def cmd_train(args) -> int:
             trainer = Trainer.resume(spec, args.resume, workers=args.workers, events=events)
             print(f"resuming from {args.resume}", file=sys.stderr)
         else:
-            settings = TrainSettings(seed=args.seed, baseline=args.baseline, population=args.population)
-            if args.settings:
+            settings = TrainSettings()
+            if args.settings:  # a file of overrides; flags given on the command line win over it
                 with open(args.settings, encoding="utf-8") as fh:
                     settings = TrainSettings.from_dict({**settings.to_dict(), **json.load(fh)})
-                settings.seed, settings.baseline, settings.population = args.seed, args.baseline, args.population
+            if args.seed is not None:
+                settings.seed = args.seed
+            if args.population is not None:
+                settings.population = args.population
+            if args.baseline:
+                settings.baseline = True
             mods = _modules_arg(args.modules)
             if mods:
                 settings.modules = mods
@@ -280,8 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--modules", help="comma-separated, in order (default posing,standing,reaching)")
     p.add_argument("--out", required=True, help="controller JSON to write")
     p.add_argument("--baseline", action="store_true", help="evolve the last module's task from scratch in one network")
-    p.add_argument("--seed", type=_seed_arg, default=1)
-    p.add_argument("--population", type=_positive_int, default=100)
+    p.add_argument("--seed", type=_seed_arg, help="default 1")
+    p.add_argument("--population", type=_positive_int, help="default 100")
     p.add_argument("--generations", type=_positive_int, help="generations per module (default: posing 30, standing 50, reaching 80)")
     p.add_argument("--workers", type=int, default=0,
                    help="simulation threads (0: all cores); with --backend ray: Ray actors (0: one per cluster CPU)")

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
@@ -20,7 +19,7 @@ from .layout import CONTROL_INPUTS, Layout, make_layout
 from .mjcf import CompiledModel, SimSettings, build_mjcf, compile_model
 from .neat_genome import ControllerError, NeatSettings, make_neat_config
 from .neat_json import genome_from_dict, genome_to_dict, loads_strict
-from .rig import RigError, RigSpec, atomic_write_text
+from .rig import RigError, RigSpec, atomic_write_text, load_json_file
 from .tasks import TaskSettings
 
 CONTROLLER_FORMAT = "hierneat-controller/1"
@@ -105,18 +104,7 @@ class Controller:
 
     @classmethod
     def load(cls, path: str) -> "Controller":
-        try:
-            size = os.path.getsize(path)
-        except OSError as exc:
-            raise ControllerError(f"cannot read controller {path!r}: {exc.strerror}") from None
-        if size > MAX_CONTROLLER_BYTES:
-            raise ControllerError(f"controller {path!r} is larger than {MAX_CONTROLLER_BYTES} bytes")
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-        try:
-            return cls.from_json(text)
-        except ControllerError as exc:
-            raise ControllerError(f"{path}: {exc}") from None
+        return load_json_file(path, "controller", MAX_CONTROLLER_BYTES, ControllerError, cls.from_json)
 
     @classmethod
     def from_json(cls, text: str) -> "Controller":

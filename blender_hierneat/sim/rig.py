@@ -181,18 +181,7 @@ class RigSpec:
 
     @classmethod
     def load(cls, path: str) -> "RigSpec":
-        try:
-            size = os.path.getsize(path)
-        except OSError as exc:
-            raise RigError(f"cannot read rig file {path!r}: {exc.strerror}") from None
-        if size > MAX_RIG_BYTES:
-            raise RigError(f"rig file {path!r} is larger than {MAX_RIG_BYTES} bytes")
-        with open(path, "r", encoding="utf-8") as fh:
-            text = fh.read()
-        try:
-            return cls.from_json(text)
-        except RigError as exc:
-            raise RigError(f"{path}: {exc}") from None
+        return load_json_file(path, "rig file", MAX_RIG_BYTES, RigError, cls.from_json)
 
     def validate(self) -> "RigSpec":
         """Re-check a spec built in code; returns self."""
@@ -201,6 +190,26 @@ class RigSpec:
 
 
 # ---------------------------------------------------------------------- helpers
+def load_json_file(path: str, what: str, max_bytes: int, error: type, parse):
+    """Read a user file of at most ``max_bytes`` and ``parse`` its text; every failure is an
+    ``error`` whose message starts with the path (so nothing half-read is ever used)."""
+    try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise error(f"cannot read {what} {path!r}: {exc.strerror}") from None
+    if size > max_bytes:
+        raise error(f"{what} {path!r} is larger than {max_bytes} bytes")
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"cannot read {what} {path!r}: {exc}") from None
+    try:
+        return parse(text)
+    except error as exc:
+        raise error(f"{path}: {exc}") from None
+
+
 def atomic_write_text(path: str, text: str) -> None:
     """Write text to path via a temporary file in the same folder and a rename."""
     folder = os.path.dirname(os.path.abspath(path))

@@ -29,7 +29,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .controller import Controller, Module, mjcf_hash, task_inputs
-from .evaluate import FAIL_NAMES, EpisodeRunner
+from .evaluate import EpisodeRunner
 from .events import EventLog
 from .layout import make_layout
 from .mjcf import SimSettings, build_mjcf, compile_model

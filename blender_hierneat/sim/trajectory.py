@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from .rig import RigError, RigSpec, atomic_write_text, strict_json_loads
+from .rig import RigError, RigSpec, atomic_write_text, load_json_file, strict_json_loads
 from .rig_build import quat_mul, quat_to_mat
 
 TRAJECTORY_FORMAT = "hierneat-trajectory/1"
@@ -115,18 +114,7 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str) -> "Trajectory":
-        try:
-            size = os.path.getsize(path)
-        except OSError as exc:
-            raise TrajectoryError(f"cannot read trajectory file {path!r}: {exc.strerror}") from None
-        if size > MAX_TRAJECTORY_BYTES:
-            raise TrajectoryError(f"trajectory file {path!r} is larger than {MAX_TRAJECTORY_BYTES} bytes")
-        with open(path, "r", encoding="utf-8") as fh:
-            text = fh.read()
-        try:
-            return cls.from_json(text)
-        except TrajectoryError as exc:
-            raise TrajectoryError(f"{path}: {exc}") from None
+        return load_json_file(path, "trajectory file", MAX_TRAJECTORY_BYTES, TrajectoryError, cls.from_json)
 
     def validate(self) -> "Trajectory":
         """Re-check a trajectory built in code; returns self."""

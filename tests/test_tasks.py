@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.tasks import (PHASE_REACH, PHASE_RETURN, PushSettings, ReachSettings, TaskSettings,
+from blender_hierneat.sim.tasks import (PHASE_REACH, PHASE_RETURN, ReachSettings, TaskSettings,
                                         default_task, fitness_fw, fitness_max, fsm_phase, make_schedule,
                                         sample_reach_target)
 

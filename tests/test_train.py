@@ -1,7 +1,6 @@
 """Evolution end to end on tiny budgets: improvement, reproducibility, resume, playback, bad files, CLI."""
 
 import json
-import os
 import signal
 import subprocess
 import sys

@@ -266,3 +266,25 @@ def test_row_sums_do_not_depend_on_the_batch():
     together = row_sums(a)
     for i in range(len(a)):
         assert row_sums(a[i:i + 1])[0].tobytes() == together[i].tobytes()
+
+
+def test_a_diverging_or_nan_individual_fails_with_fitness_zero_and_the_others_go_on(trained):
+    from blender_hierneat.sim.evaluate import FAIL_DIVERGED
+
+    t, ctl, _, _ = trained
+    good = t.network(ctl.modules)
+
+    class HalfNaN:
+        """Individuals 0 and 2 command NaN targets; 1 and 3 play the trained controller."""
+
+        def activate(self, x):
+            y = np.repeat(good.activate(x[:1]), len(x), axis=0)
+            y[::2] = np.nan
+            return y
+
+    task = t.settings.stage_task("standing")
+    res = t.runner.run(HalfNaN(), 4, task, make_schedule(task, t.sim.control_hz, seed=1))
+    assert list(res.failure[::2]) == [FAIL_DIVERGED] * 2
+    assert np.all(res.fitness[::2] == 0.0)
+    assert np.all(res.fitness[1::2] > 0.0) and np.all(np.isfinite(res.fitness))
+    assert res.survived[1] == res.survived[3] > res.survived[0]

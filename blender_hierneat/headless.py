@@ -378,7 +378,26 @@ def run(args) -> int:
     return 0
 
 
+def leave(code: int) -> None:
+    """End the process with ``code``.
+
+    sys.exit, not a return: Debian's Blender 3.4.1 segfaults at exit after a script that imported
+    multiprocessing unless the script ends this way. bpy 4.2 from PyPI (a module, not a Blender
+    binary) segfaults in its own teardown after registering add-ons, so there every job is stopped
+    and the streams flushed first, and the process leaves without the teardown."""
+    try:
+        import bpy
+    except ImportError:
+        sys.exit(code)
+    if not getattr(bpy.app, "binary_path", "") and bpy.app.version < (4, 4, 0):
+        jobs = [m for name, m in list(sys.modules.items()) if name.endswith(".ops.jobs")]
+        for mod in jobs:
+            mod.terminate_all()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    # sys.exit, not a return: Debian's Blender 3.4.1 segfaults at exit after a script that imported
-    # multiprocessing unless the script ends this way.
-    sys.exit(main())
+    leave(main())

@@ -140,7 +140,7 @@ DEFAULT_SCALES = {
 
 
 BALANCE_INPUTS = ["up:*", "pelvis_angvel:*", "com:*", "com_vel:*"]
-LEG_AND_TRUNK_OUTPUTS = ["@legs", "@trunk"]
+LEG_AND_TRUNK_OUTPUTS = ["@legs", "@trunk", "!@toes"]
 REACH_INPUTS = ["reach", "target:?", "hand_error:*"]
 RIGHT_ARM_OUTPUTS = ["@right_arm"]
 
@@ -148,7 +148,7 @@ RIGHT_ARM_OUTPUTS = ["@right_arm"]
 def dof_groups(spec) -> dict:
     """Named DoF groups from the rig's roles, so tasks work on any rig:
     @right_arm (right shoulder down to the right hand), @legs (below the pelvis to
-    the toes), @trunk (above the pelvis up to, not including, the head)."""
+    the toes), @trunk (above the pelvis up to, not including, the head), @toes."""
     parent = {b.name: b.parent for b in spec.bodies}
 
     def chain(top, bottom, include_top=True):
@@ -166,6 +166,7 @@ def dof_groups(spec) -> dict:
         "legs": chain(r.pelvis, r.left_toes, False) + chain(r.pelvis, r.right_toes, False)
         + chain(r.pelvis, r.left_foot, False) + chain(r.pelvis, r.right_foot, False),
         "trunk": [b for b in chain(r.pelvis, r.head, False) if b != r.head],
+        "toes": [r.left_toes, r.right_toes],
     }
     return {f"@{k}": sorted({d.name for b in spec.bodies if b.name in set(v) for d in b.dofs})
             for k, v in bodies.items()}

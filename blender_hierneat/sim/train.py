@@ -60,6 +60,12 @@ TRAINING_NEAT = {
 }
 
 
+# Per module, on top of TRAINING_NEAT. Standing's ~270 seed connections: letting a few
+# be switched off (as NEAT does) kept far more of its offspring upright (measured: mean
+# fitness ~1000 vs ~350 of 1600 after 30 generations).
+MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01}}
+
+
 @dataclass
 class TrainSettings:
     """Everything a run depends on. Same settings + same seed -> same controller."""
@@ -74,6 +80,7 @@ class TrainSettings:
     final_episodes: int = 6           # held-out episodes for that choice
     seed_connections: bool = True     # new genomes start with their task's seed connections (weight 0)
     neat: dict = field(default_factory=lambda: dict(TRAINING_NEAT))   # NeatSettings overrides
+    module_neat: dict = field(default_factory=lambda: {k: dict(v) for k, v in MODULE_NEAT.items()})  # per module
     tasks: dict = field(default_factory=dict)       # task name -> TaskSettings dict (overrides defaults)
 
     def validate(self) -> None:
@@ -100,8 +107,11 @@ class TrainSettings:
             return TaskSettings.from_dict(self.tasks[name])
         return default_task(name)
 
-    def neat_settings(self) -> NeatSettings:
+    def neat_settings(self, stage: Optional[str] = None) -> NeatSettings:
+        """The NEAT settings of a stage (module): defaults, then ``neat``, then ``module_neat[stage]``."""
         d = dict(self.neat)
+        if stage is not None:
+            d.update(self.module_neat.get(stage[len("baseline_"):] if stage.startswith("baseline_") else stage, {}))
         d["pop_size"] = self.population
         return NeatSettings.from_dict({**NeatSettings().to_dict(), **d})
 
@@ -188,7 +198,6 @@ class Trainer:
         # with evaluate(frozen_modules, genomes, task, seeds) -> fitness per genome, which must
         # give the same values as local_fitness (e.g. the Ray backend).
         self.evaluator = evaluator
-        self.neat_settings = settings.neat_settings()
         self.frozen: list[Module] = []
         self.cancel_requested = threading.Event()
         self.stage_index = 0
@@ -245,7 +254,7 @@ class Trainer:
             task = s.stage_task(stage)
             fmax = fitness_max(task)
             if self.evolution is None:
-                config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings)
+                config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, s.neat_settings(stage))
                 self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
                 if s.seed_connections:
                     add_seed_connections(self.evolution,
@@ -291,7 +300,7 @@ class Trainer:
         if history:
             history[-1] = {**history[-1], "validation": float(scores[i])}
         return Module(name=stage, task=task, genome=cands[i], inputs=task_inputs(self.layout, task.name),
-                      neat=self.neat_settings, history=history)
+                      neat=s.neat_settings(stage), history=history)
 
     def controller(self, partial: bool = False) -> Controller:
         """The controller of the frozen modules (plus, if partial, the current best genome)."""
@@ -300,7 +309,7 @@ class Trainer:
             stage, _ = self.settings.stages()[self.stage_index]
             task = self.settings.stage_task(stage)
             modules.append(Module(name=stage, task=task, genome=self.evolution.best_genome,
-                                  inputs=task_inputs(self.layout, task.name), neat=self.neat_settings,
+                                  inputs=task_inputs(self.layout, task.name), neat=self.settings.neat_settings(stage),
                                   history=list(self.history)))
         return Controller(spec=self.spec, sim=self.sim, layout=self.layout, modules=modules, seed=self.settings.seed,
                           baseline=self.settings.baseline, mjcf_sha256=mjcf_hash(self.xml),
@@ -308,7 +317,7 @@ class Trainer:
 
     # ------------------------------------------------------------ checkpoints
     def checkpoint_dict(self) -> dict:
-        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings)
+        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.settings.neat_settings())
         return {
             "format": CHECKPOINT_FORMAT,
             "settings": self.settings.to_dict(),
@@ -345,15 +354,17 @@ class Trainer:
             raise ControllerError(f"{path}: the checkpoint was made with a different rig")
         settings = TrainSettings.from_dict(d["settings"])
         t = cls(spec, settings, checkpoint_dir=checkpoint_dir, sim=SimSettings.from_dict(d["sim"]), **kw)
-        config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, t.neat_settings)
         for m in d["frozen"]:
             task = TaskSettings.from_dict(m["task"])
+            neat_settings = settings.neat_settings(m["name"])
+            config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, neat_settings)
             t.frozen.append(Module(name=m["name"], task=task, genome=genome_from_dict(m["genome"], config),
-                                   inputs=m["inputs"], neat=t.neat_settings, history=m.get("history", [])))
+                                   inputs=m["inputs"], neat=neat_settings, history=m.get("history", [])))
         t.stage_index = int(d["stage_index"])
         t.history = list(d.get("history", []))
         if d.get("evolution") is not None:
-            config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, t.neat_settings)
+            stage = settings.stages()[t.stage_index][0]
+            config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, settings.neat_settings(stage))
             t.evolution = Evolution.from_dict(d["evolution"], config)
         t.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
         return t

@@ -17,9 +17,9 @@ Design (DESIGN.md section 7):
   evaluation code path.
 * **Genomes travel in chunks** as compact JSON text, never pickled. By default
   (``wire="network"``) a genome is sent as what its network reads: its key,
-  hidden nodes ``[key, bias, response, activation, aggregation]`` and enabled
-  connections ``[in, out, weight]`` (floats round-trip exactly through JSON;
-  ``compile_networks`` validates them on arrival). ``wire="genome"`` sends full
+  hidden nodes ``[key, bias, response, activation, aggregation]`` and its enabled
+  connections as columns of inputs, outputs and weights (floats round-trip exactly
+  through JSON; ``compile_networks`` validates them on arrival). ``wire="genome"`` sends full
   ``genome_to_dict`` dicts, validated by ``genome_from_dict``: 5x the bytes and
   about 4x the encoding time on the driver, which is serial work (measured:
   docs/scaling.md). A genome's fitness does not depend on its batch-mates
@@ -110,20 +110,38 @@ WIRE_FORMS = ("network", "genome")
 
 
 def network_form(genome, n_outputs: int) -> list:
-    """[key, hidden nodes, enabled connections]: everything ``compile_networks`` reads of a genome."""
-    return [int(genome.key),
-            [[int(k), float(n.bias), float(n.response), n.activation, n.aggregation]
-             for k, n in genome.nodes.items() if k >= n_outputs],
-            [[int(a), int(b), float(c.weight)] for (a, b), c in genome.connections.items() if c.enabled]]
+    """Everything ``compile_networks`` reads of a genome, as plain JSON values:
+    ``[key, hidden nodes [[key, bias, response, activation, aggregation], ...],
+    enabled connections as three columns [ins], [outs], [weights]]`` (columns: encoding
+    is about 3x faster than a list per connection, and it is serial work on the driver)."""
+    conns = [(k, c.weight) for k, c in genome.connections.items() if c.enabled]
+    return [genome.key,
+            [[k, n.bias, n.response, n.activation, n.aggregation] for k, n in genome.nodes.items() if k >= n_outputs],
+            [k[0] for k, _ in conns], [k[1] for k, _ in conns], [w for _, w in conns]]
+
+
+class _Node:
+    __slots__ = ("bias", "response", "activation", "aggregation")
+
+    def __init__(self, bias, response, activation, aggregation):
+        self.bias, self.response, self.activation, self.aggregation = bias, response, activation, aggregation
+
+
+class _Conn:
+    __slots__ = ("weight",)
+    enabled = True
+
+    def __init__(self, weight):
+        self.weight = weight
 
 
 def from_network_form(v) -> SimpleNamespace:
     """A read-only genome view (key, nodes, connections) from :func:`network_form`."""
-    key, nodes, conns = v
-    return SimpleNamespace(
-        key=key,
-        nodes={k: SimpleNamespace(bias=b, response=r, activation=a, aggregation=g) for k, b, r, a, g in nodes},
-        connections={(a, b): SimpleNamespace(weight=w, enabled=True) for a, b, w in conns})
+    key, nodes, ins, outs, weights = v
+    if not (len(ins) == len(outs) == len(weights)):
+        raise ValueError(f"genome {key}: connection columns differ in length")
+    return SimpleNamespace(key=key, nodes={k: _Node(b, r, a, g) for k, b, r, a, g in nodes},
+                           connections={(a, b): _Conn(w) for a, b, w in zip(ins, outs, weights)})
 
 
 def module_payload(module, config) -> tuple[str, bytes]:

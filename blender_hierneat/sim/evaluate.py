@@ -24,6 +24,12 @@ from .layout import InputBuilder, Layout, heading, targets_from_outputs
 from .mjcf import CompiledModel
 from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fitness_fw, match_dofs
 
+class Cancelled(Exception):
+    """The episode (and so the job) was asked to stop (SIGTERM, Ctrl-C, cancel, parent gone)."""
+
+
+CANCEL_CHECK_STEPS = 25   # control steps between looks at the cancel flag (0.5 s of simulated time)
+
 FAIL_NONE, FAIL_FELL, FAIL_COM, FAIL_POSE, FAIL_DIVERGED = 0, 1, 2, 3, 4
 FAIL_NAMES = {FAIL_NONE: "none", FAIL_FELL: "fell", FAIL_COM: "com", FAIL_POSE: "pose",
               FAIL_DIVERGED: "diverged"}
@@ -105,10 +111,12 @@ class EpisodeRunner:
         return b
 
     def run(self, net, n: int, task: TaskSettings, schedule, *, record: bool = False,
-            terminate: bool = True) -> EpisodeResult:
+            terminate: bool = True, cancel=None) -> EpisodeResult:
         """Run one episode of ``n`` individuals; ``net.activate(x (n, n_in)) -> (n, n_out)``.
 
         ``schedule``: one Schedule for all, or a list of n (one per individual, same length).
+        ``cancel``: a threading.Event; when set, the episode stops within CANCEL_CHECK_STEPS
+        control steps by raising Cancelled (a partial episode is never scored).
         """
         import mujoco.batch
 
@@ -159,6 +167,8 @@ class EpisodeRunner:
         pose_sq = np.zeros(n)
 
         for k in range(K):
+            if cancel is not None and k % CANCEL_CHECK_STEPS == 0 and cancel.is_set():
+                raise Cancelled()
             reach = phases[:, k] == PHASE_REACH                                # (n,)
             pq = sens[:, s["pelvis_quat"]]
             cos_a, sin_a = heading(pq, pelvis_forward)

@@ -29,7 +29,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .controller import Controller, Module, mjcf_hash, task_inputs
-from .evaluate import EpisodeRunner
+from .evaluate import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
 from .events import EventLog
 from .layout import make_layout
 from .mjcf import SimSettings, build_mjcf, compile_model
@@ -42,10 +42,6 @@ from .tasks import TASKS, TaskSettings, default_task, fitness_max, make_schedule
 
 CHECKPOINT_FORMAT = "hierneat-checkpoint/1"
 MAX_SEED = 2 ** 31 - 1
-
-
-class Cancelled(Exception):
-    """Training was asked to stop (SIGTERM, Ctrl-C, cancel file, or the parent went away)."""
 
 
 # NEAT settings that suit joint-target control (measured, see README): start
@@ -384,7 +380,7 @@ def local_fitness(owner, frozen: Sequence[Module], genomes: list, task: TaskSett
         if cancel is not None and cancel.is_set():
             raise Cancelled()
         sched = make_schedule(task, owner.sim.control_hz, sd)
-        total += owner.runner.run(net, len(genomes), task, sched).fitness
+        total += owner.runner.run(net, len(genomes), task, sched, cancel=cancel).fitness
     return total / len(seeds)
 
 

@@ -2,9 +2,10 @@
 
 Each run's ``generation`` events give the best fitness of the module being
 evolved; it is drawn as a fraction of that task's perfect fitness, against
-generations and seconds counted from the start of the run, so a hierarchical
-run (posing, then standing, then reaching) and a baseline run (the final task
-from scratch) share axes. Module boundaries are marked.
+generations and against training time (the running sum of the generations'
+own ``seconds``, so a paused or queued job is not charged for the wait), so a
+hierarchical run (posing, then standing, then reaching) and a baseline run (the
+final task from scratch) share axes. Module boundaries are marked.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ def series(path: str) -> dict:
     """Per run: label, and lists generation, seconds, best_frac, mean_frac, module; boundaries."""
     out = {"gen": [], "sec": [], "best": [], "mean": [], "module": [], "boundaries": [], "label": None}
     n = 0
+    spent = 0.0
     last_module = None
     for ev in iter_events(path):
         if ev["type"] == "start":
@@ -26,11 +28,12 @@ def series(path: str) -> dict:
         if ev["type"] != "generation":
             continue
         if last_module is not None and ev["module"] != last_module:
-            out["boundaries"].append((n, ev["elapsed"], ev["module"]))
+            out["boundaries"].append((n, spent, ev["module"]))
+        spent += float(ev.get("seconds", 0.0))
         last_module = ev["module"]
         fmax = ev.get("fitness_max") or 1.0
         out["gen"].append(n)
-        out["sec"].append(ev["elapsed"])
+        out["sec"].append(spent)
         out["best"].append(ev["best"] / fmax)
         out["mean"].append(ev["mean"] / fmax)
         out["module"].append(ev["module"])
@@ -60,7 +63,7 @@ def plot_runs(event_files: Sequence[str], out_png: str, title: str = "Evolutiona
                 ax.axvline(bd[b], color=c, alpha=0.3, linewidth=0.8)
                 ax.text(bd[b], 1.01, bd[2], color=c, fontsize=7, rotation=90, va="bottom")
     axes[0].set_xlabel("generation (all modules)")
-    axes[1].set_xlabel("wall time (s)")
+    axes[1].set_xlabel("training time (s, sum of generation times)")
     axes[0].set_ylabel("best fitness / perfect fitness of the module's task")
     axes[0].set_ylim(0, 1.1)
     axes[0].legend(fontsize=8, loc="lower right")

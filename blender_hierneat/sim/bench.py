@@ -78,7 +78,9 @@ def _stock_eval_genome(genome, config) -> float:
 
 
 def run_bench(spec: RigSpec, *, population: int = 150, seconds: float = 5.0, repeats: int = 3,
-              threads: int = 0, seed: int = 1) -> dict:
+              threads: int = 0, seed: int = 1, initial_connection: str = "partial_direct 0.05") -> dict:
+    """``initial_connection``: the genomes' start (neat syntax); "full_direct" gives the fully
+    connected genomes for which stock reproduction is quadratic."""
     import mujoco
     import mujoco.rollout
     import neat
@@ -92,7 +94,8 @@ def run_bench(spec: RigSpec, *, population: int = 150, seconds: float = 5.0, rep
     K, sub = sched.control_steps, cm.settings.substeps
 
     # a population with some structure: a few generations of random selection
-    config = make_neat_config(layout.n_inputs, layout.n_outputs, NeatSettings(pop_size=population))
+    neat_settings = NeatSettings(pop_size=population, initial_connection=initial_connection)
+    config = make_neat_config(layout.n_inputs, layout.n_outputs, neat_settings)
     evo = Evolution.create(config, seed=seed)
     rng = random.Random(seed)
     for _ in range(3):
@@ -106,7 +109,6 @@ def run_bench(spec: RigSpec, *, population: int = 150, seconds: float = 5.0, rep
         runner.run(net, len(genomes), task, sched, terminate=False)
 
     ours_eval()  # warm the batch
-    t_ours_eval = _timed(ours_eval, repeats)
 
     d0 = mujoco.MjData(cm.model)
     mujoco.mj_resetDataKeyframe(cm.model, d0, 0)
@@ -116,7 +118,14 @@ def run_bench(spec: RigSpec, *, population: int = 150, seconds: float = 5.0, rep
     init = np.repeat(state0[None], population, axis=0)
     ctrl = np.zeros((population, K * sub, cm.model.nu))
     datas = [mujoco.MjData(cm.model) for _ in range(nthread)]
-    t_rollout = _timed(lambda: mujoco.rollout.rollout(cm.model, datas, init, ctrl), repeats)
+    # interleaved, so that a noisy neighbour slows both alike
+    ours_times, rollout_times = [], []
+    for _ in range(repeats):
+        ours_times.append(_timed(ours_eval, 1))
+        rollout_times.append(_timed(lambda: mujoco.rollout.rollout(cm.model, datas, init, ctrl), 1))
+    t_ours_eval = statistics.median(ours_times)
+    t_rollout = statistics.median(rollout_times)
+    ratios = sorted(o / r for o, r in zip(ours_times, rollout_times))
 
     # reproduction: ours (exact, fast) and stock, on the same evaluated genomes
     fit = {g.key: rng.random() for g in genomes}
@@ -132,7 +141,7 @@ def run_bench(spec: RigSpec, *, population: int = 150, seconds: float = 5.0, rep
         repro_times.append(time.perf_counter() - t0)
     t_ours_repro = statistics.median(repro_times)
 
-    stock_config = make_neat_config(layout.n_inputs, layout.n_outputs, NeatSettings(pop_size=population),
+    stock_config = make_neat_config(layout.n_inputs, layout.n_outputs, neat_settings,
                                     genome_type=neat.DefaultGenome, reproduction_type=neat.DefaultReproduction)
     stock_pop = {}
     for g in genomes:
@@ -171,6 +180,8 @@ def run_bench(spec: RigSpec, *, population: int = 150, seconds: float = 5.0, rep
         "stock_reproduction_s": round(t_stock_repro, 4),
         "ours_generation_s": round(ours_gen, 3), "stock_generation_s": round(stock_gen, 3),
         "eval_over_rollout": round(t_ours_eval / t_rollout, 3),
+        "eval_over_rollout_per_repeat": [round(r, 3) for r in ratios],
+        "initial_connection": initial_connection,
         "stock_over_ours": round(stock_gen / ours_gen, 2),
         "mean_connections": round(float(np.mean([sum(c.enabled for c in g.connections.values()) for g in genomes])), 1),
     }

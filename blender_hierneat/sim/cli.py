@@ -251,7 +251,8 @@ def cmd_bench(args) -> int:
     from .bench import run_bench
 
     spec = _load_rig(args.rig)
-    result = run_bench(spec, population=args.population, seconds=args.seconds, repeats=args.repeats)
+    result = run_bench(spec, population=args.population, seconds=args.seconds, repeats=args.repeats,
+                       initial_connection=args.initial_connection)
     print(json.dumps(result))
     return 0
 
@@ -325,6 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--population", type=_positive_int, default=150)
     p.add_argument("--seconds", type=float, default=5.0)
     p.add_argument("--repeats", type=_positive_int, default=3)
+    p.add_argument("--initial-connection", default="partial_direct 0.05",
+                   help='genomes to measure with (neat syntax), e.g. "full_direct"')
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("demo", help="the main job on a rig: model -> checks (-> train -> evaluate -> plot)")

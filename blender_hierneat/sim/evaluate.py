@@ -99,15 +99,18 @@ class EpisodeRunner:
             self._hand_rel[key] = (d.sensordata[s["hand_pos"]] - d.sensordata[s["shoulder_pos"]]).copy()
         return self._hand_rel[key]
 
-    def _batch(self, n: int):
+    def _batch(self, n: int, record: bool = False):
+        """A Batch of n simulations. Every bound derived field is copied out after every
+        call, so body poses (xpos, xquat) are bound only in the batches that record."""
         import mujoco.batch
 
-        b = self._batches.get(n)
+        b = self._batches.get((n, record))
         if b is None:
             b = mujoco.batch.Batch(self.cm.model, n, nthread=self.nthread)
-            for name in ("qpos", "qvel", "ctrl", "xfrc_applied", "sensordata", "actuator_force", "xpos", "xquat"):
+            fields = ["qpos", "qvel", "ctrl", "xfrc_applied", "sensordata", "actuator_force"]
+            for name in fields + (["xpos", "xquat"] if record else []):
                 b.bind(name)
-            self._batches[n] = b
+            self._batches[(n, record)] = b
         return b
 
     def run(self, net, n: int, task: TaskSettings, schedule, *, record: bool = False,
@@ -141,7 +144,7 @@ class EpisodeRunner:
             forces = np.broadcast_to(forces, (n, K, 3))
 
         cm, s = self.cm, self.cm.sensor
-        b = self._batch(n)
+        b = self._batch(n, record)
         b.reset(keyframe=0)
         qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         xfrc, sens, force = b.bind("xfrc_applied"), b.bind("sensordata"), b.bind("actuator_force")

@@ -101,6 +101,13 @@ def test_cluster_is_on_loopback(ev):
     assert ev.num_workers == 2 and all(ev.worker_pids())
 
 
+def test_chunks_spread_over_all_actors(local_run, ev):
+    _, calls = local_run
+    frozen, genomes, task, seeds, want = calls[0]
+    assert ev.evaluate(frozen, genomes, task, seeds).tobytes() == want.tobytes()
+    assert ev.last_stats["chunks"] == 2 and len(ev.last_stats["pids"]) == 2
+
+
 def test_same_controller_bytes_from_local_and_ray(spec, local_run, ev):
     local_json, _ = local_run
     t = Trainer(spec, tiny(), workers=1, evaluator=ev)

@@ -232,14 +232,15 @@ class RayEvaluator:
     num_cpus: CPUs of a local cluster started here (default os.cpu_count()).
     max_attempts: actors a chunk may take down before the run fails.
     stall_timeout: seconds without any result or ready worker before giving up.
-    max_in_flight: chunks queued on one actor at a time.
+    max_in_flight: chunks queued on one actor at a time (1: a free actor takes the next chunk,
+        which balances uneven chunks best; more hides the round trip, a few ms, measured).
     wire: "network" (default) or "genome": how genomes travel (see the module docstring).
     """
 
     def __init__(self, spec, sim_settings, layout, *, address: Optional[str] = None,
                  num_workers: Optional[int] = None, chunk_size: Optional[int] = None, nthread: int = 1,
                  num_cpus: Optional[int] = None, max_attempts: int = 3, stall_timeout: float = 600.0,
-                 max_in_flight: int = 2, wire: str = "network"):
+                 max_in_flight: int = 1, wire: str = "network"):
         from .controller import mjcf_hash
         from .mjcf import build_mjcf
         from .neat_genome import NeatSettings, make_neat_config
@@ -434,13 +435,17 @@ class RayEvaluator:
         results: list = [None] * len(spans)
         in_flight: dict = {}                 # ref -> (chunk, slot)
         stats = {"chunks": len(spans), "bytes_out": sum(len(p) for p in payloads), "module_bytes_out": 0,
-                 "retries": 0, "serialize_s": t_ser, "decode_s": 0.0, "eval_s": [], "workers": self.num_workers}
+                 "retries": 0, "serialize_s": t_ser, "decode_s": 0.0, "eval_s": [], "workers": self.num_workers,
+                 "pids": set()}
         hooked = False
         last_progress = time.monotonic()
 
         def submit():
-            for s in sorted(self._slots, key=lambda s: len(s.in_flight)):
-                while queue and s.ready and len(s.in_flight) < self.max_in_flight:
+            # breadth first: every ready actor gets a chunk before any gets a second one
+            for depth in range(1, self.max_in_flight + 1):
+                for s in self._slots:
+                    if not (queue and s.ready and len(s.in_flight) < depth):
+                        continue
                     c = queue.popleft()
                     new = {h: bodies[h] for h in hashes if h not in s.known}
                     stats["module_bytes_out"] += sum(len(b) for b in new.values())
@@ -516,6 +521,7 @@ class RayEvaluator:
             del in_flight[ref]
             slot.in_flight.discard(ref)
             results[c] = out["fitness"]
+            stats["pids"].add(out["pid"])
             stats["decode_s"] += out["decode_s"]
             stats["eval_s"].append(out["eval_s"])
             submit()

@@ -15,7 +15,12 @@ from blender_hierneat.sim.rig import RigSpec
 from blender_hierneat.sim.standing_check import rest_pose_stand
 from conftest import DEFAULT_RIG, RIGS, ROOT
 
-RIG_FILES = sorted(glob.glob(os.path.join(RIGS, "*.json")))
+def _is_rig(path):
+    with open(path, encoding="utf-8") as fh:
+        return '"format": "hierneat-rig/1"' in fh.read(200)
+
+
+RIG_FILES = sorted(p for p in glob.glob(os.path.join(RIGS, "*.json")) if _is_rig(p))
 
 
 @pytest.fixture(scope="module")

@@ -57,6 +57,28 @@ def ball(prefix: str, rx, ry, rz) -> list[DofInput]:
             DofInput(f"{prefix}_z", (0, 0, 1), rz)]
 
 
+def add_legs(add) -> None:
+    """Both legs (thigh 0.100, shank 0.0465, foot 0.0145 of body mass, foot:toes 4:1), through
+    ``add(name, parent, head, tail, up, mesh, dofs, mass, kind)``; the pelvis must exist."""
+    for side, sx in (("l", 1.0), ("r", -1.0)):
+        hip = np.array([0.09 * sx, 0.0, 0.93])
+        knee = hip + (0, 0, -0.43)
+        ankle = knee + (0, 0, -0.42)
+        ball_of_foot = np.array([0.09 * sx, -0.12, 0.08])
+        toe_joint = np.array([0.09 * sx, -0.12, 0.025])
+        toe_tip = np.array([0.09 * sx, -0.19, 0.025])
+        abd = (-0.4, 0.9) if sx > 0 else (-0.9, 0.4)
+        add(f"thigh_{side}", "pelvis", hip, knee, FORWARD, prism(0.0, 0.43, 0.07, 0.07, 0.05, 0.05),
+            ball(f"hip_{side}", (-0.5, 2.0), (-0.7, 0.7), abd), 7.0, "hip")
+        add(f"shin_{side}", f"thigh_{side}", knee, ankle, FORWARD, prism(0.0, 0.42, 0.05, 0.05, 0.035, 0.035),
+            [DofInput(f"knee_{side}", (1, 0, 0), (-2.4, 0.0))], 3.26, "knee")
+        add(f"foot_{side}", f"shin_{side}", ankle, ball_of_foot, UP, block(-0.045, 0.045, -0.08, 0.12, -0.08, 0.03),
+            [DofInput(f"ankle_{side}_x", (1, 0, 0), (-0.7, 0.5)), DofInput(f"ankle_{side}_y", (0, 1, 0), (-0.4, 0.4))],
+            0.81, "ankle")
+        add(f"toes_{side}", f"foot_{side}", toe_joint, toe_tip, UP, block(-0.045, 0.045, 0.0, 0.07, -0.025, 0.012),
+            [DofInput(f"toes_{side}", (1, 0, 0), (-0.5, 1.0), stiffness=30.0, damping=1.0)], 0.2, "toes")
+
+
 def default_bones() -> list[BoneInput]:
     s45 = math.sqrt(0.5)
     bones = []
@@ -93,24 +115,7 @@ def default_bones() -> list[BoneInput]:
         add(f"forearm_{side}", f"upper_arm_{side}", elbow, tip, FORWARD,
             prism(0.0, 0.44, 0.04, 0.04, 0.045, 0.025), [DofInput(f"elbow_{side}", (1, 0, 0), (0.0, 2.5))],
             1.54, "elbow")
-    # legs (thigh 0.100, shank 0.0465, foot 0.0145 split 4:1 foot:toes)
-    for side, sx in (("l", 1.0), ("r", -1.0)):
-        hip = np.array([0.09 * sx, 0.0, 0.93])
-        knee = hip + (0, 0, -0.43)
-        ankle = knee + (0, 0, -0.42)
-        ball_of_foot = np.array([0.09 * sx, -0.12, 0.08])
-        toe_joint = np.array([0.09 * sx, -0.12, 0.025])
-        toe_tip = np.array([0.09 * sx, -0.19, 0.025])
-        abd = (-0.4, 0.9) if sx > 0 else (-0.9, 0.4)
-        add(f"thigh_{side}", "pelvis", hip, knee, FORWARD, prism(0.0, 0.43, 0.07, 0.07, 0.05, 0.05),
-            ball(f"hip_{side}", (-0.5, 2.0), (-0.7, 0.7), abd), 7.0, "hip")
-        add(f"shin_{side}", f"thigh_{side}", knee, ankle, FORWARD, prism(0.0, 0.42, 0.05, 0.05, 0.035, 0.035),
-            [DofInput(f"knee_{side}", (1, 0, 0), (-2.4, 0.0))], 3.26, "knee")
-        add(f"foot_{side}", f"shin_{side}", ankle, ball_of_foot, UP, block(-0.045, 0.045, -0.08, 0.12, -0.08, 0.03),
-            [DofInput(f"ankle_{side}_x", (1, 0, 0), (-0.7, 0.5)), DofInput(f"ankle_{side}_y", (0, 1, 0), (-0.4, 0.4))],
-            0.81, "ankle")
-        add(f"toes_{side}", f"foot_{side}", toe_joint, toe_tip, UP, block(-0.045, 0.045, 0.0, 0.07, -0.025, 0.012),
-            [DofInput(f"toes_{side}", (1, 0, 0), (-0.5, 1.0), stiffness=30.0, damping=1.0)], 0.2, "toes")
+    add_legs(add)
     return bones
 
 

@@ -27,7 +27,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
 
-from make_default_rig import FORWARD, UP, ball, block, prism  # noqa: E402
+from make_default_rig import FORWARD, add_legs, ball, block, prism  # noqa: E402
 
 from blender_hierneat.sim.rig import Roles  # noqa: E402
 from blender_hierneat.sim.rig_build import BoneInput, DofInput, bone_frame, build_rigspec  # noqa: E402
@@ -112,24 +112,7 @@ def large_bones() -> list[BoneInput]:
             0.03, "generic")
         add(f"thumb2_{side}", f"thumb1_{side}", tmid, ttip, FORWARD, prism(0.0, 0.03, 0.01, 0.01, 0.009, 0.009),
             [DofInput(f"thumb2_{side}", (1, 0, 0), (0.0, 1.2), kp=2.0, armature=0.01)], 0.02, "generic")
-    # legs, as in the default humanoid (thigh 0.100, shank 0.0465, foot 0.0145 split 4:1 foot:toes)
-    for side, sx in (("l", 1.0), ("r", -1.0)):
-        hip = np.array([0.09 * sx, 0.0, 0.93])
-        knee = hip + (0, 0, -0.43)
-        ankle = knee + (0, 0, -0.42)
-        ball_of_foot = np.array([0.09 * sx, -0.12, 0.08])
-        toe_joint = np.array([0.09 * sx, -0.12, 0.025])
-        toe_tip = np.array([0.09 * sx, -0.19, 0.025])
-        abd = (-0.4, 0.9) if sx > 0 else (-0.9, 0.4)
-        add(f"thigh_{side}", "pelvis", hip, knee, FORWARD, prism(0.0, 0.43, 0.07, 0.07, 0.05, 0.05),
-            ball(f"hip_{side}", (-0.5, 2.0), (-0.7, 0.7), abd), 7.0, "hip")
-        add(f"shin_{side}", f"thigh_{side}", knee, ankle, FORWARD, prism(0.0, 0.42, 0.05, 0.05, 0.035, 0.035),
-            [DofInput(f"knee_{side}", (1, 0, 0), (-2.4, 0.0))], 3.26, "knee")
-        add(f"foot_{side}", f"shin_{side}", ankle, ball_of_foot, UP, block(-0.045, 0.045, -0.08, 0.12, -0.08, 0.03),
-            [DofInput(f"ankle_{side}_x", (1, 0, 0), (-0.7, 0.5)), DofInput(f"ankle_{side}_y", (0, 1, 0), (-0.4, 0.4))],
-            0.81, "ankle")
-        add(f"toes_{side}", f"foot_{side}", toe_joint, toe_tip, UP, block(-0.045, 0.045, 0.0, 0.07, -0.025, 0.012),
-            [DofInput(f"toes_{side}", (1, 0, 0), (-0.5, 1.0), stiffness=30.0, damping=1.0)], 0.2, "toes")
+    add_legs(add)  # as in the default humanoid
     return bones
 
 

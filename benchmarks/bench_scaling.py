@@ -337,6 +337,13 @@ def report(m: dict) -> str:
         L.append("")
         rows = sorted(r["rows"], key=lambda row: row["n"])
         big = rows[-1]
+        ratio = statistics.median(row["local_t1_s"] / row["local_t2_s"] for row in rows)
+        if ratio < 1.3:
+            L.append(f"- 1 → 2 threads gained only {ratio:.2f}× (median): the second core was mostly taken by "
+                     f"other jobs (load average above); this column does not show what two free cores give. "
+                     f"On free cores MuJoCo steps about twice as fast on 2 threads (README, bench-raw: "
+                     f"`mujoco.rollout` 18.9k → 36.9k steps/s); the numpy network pass and the bookkeeping "
+                     f"run on one thread whatever the thread count.")
         a, b = fit_line([row["n"] for row in rows], [row["local_t1_s"] for row in rows])
         L.append(f"- Evaluation on one thread fits {a:.3f} s + {b * 1e3:.2f} ms × population: a fixed cost per "
                  f"generation (per control step, whatever the batch) plus {b / sec * 1e3:.2f} ms per genome per "

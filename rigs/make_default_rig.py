@@ -57,6 +57,22 @@ def ball(prefix: str, rx, ry, rz) -> list[DofInput]:
             DofInput(f"{prefix}_z", (0, 0, 1), rz)]
 
 
+def bone_adder(bones: list):
+    """``add(name, parent, head, tail, up, mesh, dofs, mass, kind)``: appends a BoneInput to
+    ``bones``, its frame from head, tail and an up hint, its mesh (bone frame) moved to the world."""
+
+    def add(name, parent, head, tail, up, mesh, dofs, mass, kind):
+        rot = bone_frame(head, tail, up)
+        head = np.asarray(head, float)
+        verts, faces = mesh
+        world = head + np.asarray(verts) @ rot.T
+        bones.append(BoneInput(name=name, parent=parent, pos=tuple(head), rot=rot,
+                               length=float(np.linalg.norm(np.subtract(tail, head))),
+                               vertices=world, faces=faces, dofs=dofs, mass=mass, kind=kind))
+
+    return add
+
+
 def add_legs(add) -> None:
     """Both legs (thigh 0.100, shank 0.0465, foot 0.0145 of body mass, foot:toes 4:1), through
     ``add(name, parent, head, tail, up, mesh, dofs, mass, kind)``; the pelvis must exist."""
@@ -83,14 +99,7 @@ def default_bones() -> list[BoneInput]:
     s45 = math.sqrt(0.5)
     bones = []
 
-    def add(name, parent, head, tail, up, mesh, dofs, mass, kind):
-        rot = bone_frame(head, tail, up)
-        head = np.asarray(head, float)
-        verts, faces = mesh
-        world = head + np.asarray(verts) @ rot.T
-        bones.append(BoneInput(name=name, parent=parent, pos=tuple(head), rot=rot,
-                               length=float(np.linalg.norm(np.subtract(tail, head))),
-                               vertices=world, faces=faces, dofs=dofs, mass=mass, kind=kind))
+    add = bone_adder(bones)
 
     # trunk, head (Winter: pelvis 0.142, abdomen 0.139, thorax 0.216, head+neck 0.081 of body mass)
     add("pelvis", None, (0, 0, 0.93), (0, 0, 1.03), FORWARD,

@@ -27,24 +27,17 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, ".."))
 sys.path.insert(0, HERE)
 
-from make_default_rig import FORWARD, add_legs, ball, block, prism  # noqa: E402
+from make_default_rig import FORWARD, add_legs, ball, block, bone_adder, prism  # noqa: E402
 
 from blender_hierneat.sim.rig import Roles  # noqa: E402
-from blender_hierneat.sim.rig_build import BoneInput, DofInput, bone_frame, build_rigspec  # noqa: E402
+from blender_hierneat.sim.rig_build import BoneInput, DofInput, build_rigspec  # noqa: E402
 
 
 def large_bones() -> list[BoneInput]:
     s45 = math.sqrt(0.5)
     bones = []
 
-    def add(name, parent, head, tail, up, mesh, dofs, mass, kind):
-        rot = bone_frame(head, tail, up)
-        head = np.asarray(head, float)
-        verts, faces = mesh
-        world = head + np.asarray(verts) @ rot.T
-        bones.append(BoneInput(name=name, parent=parent, pos=tuple(head), rot=rot,
-                               length=float(np.linalg.norm(np.subtract(tail, head))),
-                               vertices=world, faces=faces, dofs=dofs, mass=mass, kind=kind))
+    add = bone_adder(bones)
 
     # trunk: pelvis, four spine segments, head. Winter: trunk 0.497 of body mass (pelvis 0.142,
     # abdomen 0.139, thorax 0.216), head and neck 0.081.

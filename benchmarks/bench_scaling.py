@@ -117,10 +117,39 @@ def serial_part(spec: RigSpec, n: int, seconds: float, generations: int = 6) -> 
                 gens.append(f["seconds"])
             return super().emit(type_, **f)
 
-    t = Trainer(spec, settings(n, seconds, generations), workers=1, evaluator=Free(), events=Log(progress=False))
-    t.run()
+    # time reproduction and speciation inside the generation (wrapping the classes for this run only)
+    import neat
+
+    from blender_hierneat.sim.neat_genome import HierReproduction
+
+    parts = {"reproduce": [], "speciate": []}
+    originals = {"reproduce": (HierReproduction, HierReproduction.reproduce),
+                 "speciate": (neat.DefaultSpeciesSet, neat.DefaultSpeciesSet.speciate)}
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                parts[name].append(time.perf_counter() - t0)
+        return wrapper
+
+    for name, (cls, fn) in originals.items():
+        setattr(cls, name, timed(name, fn))
+    try:
+        t = Trainer(spec, settings(n, seconds, generations), workers=1, evaluator=Free(),
+                    events=Log(progress=False))
+        t.run()
+    finally:
+        for name, (cls, fn) in originals.items():
+            setattr(cls, name, fn)
     per_gen = [g - e for g, e in zip(gens, eval_s)]
+    # the standing stage's calls are the last `generations` ones (speciate: one more, at creation)
+    rep = parts["reproduce"][-generations:]
+    spe = parts["speciate"][-generations:]
     return {"serial_s": statistics.median(per_gen[1:] or per_gen), "serial_all_s": per_gen,
+            "reproduce_s": statistics.median(rep[1:] or rep), "speciate_s": statistics.median(spe[1:] or spe),
             "genome_json_bytes": {str(k): round(v) for k, v in sorted(sizes.items())},
             "network_json_bytes": {str(k): round(v) for k, v in sorted(nsizes.items())}}
 
@@ -134,6 +163,8 @@ def measure(args) -> dict:
     out["machine"]["mujoco"] = mujoco.__version__
     out["default_seconds"] = {name: default_task(name).seconds for name in ("posing", "standing", "reaching")}
     for rig, path in RIGS.items():
+        if args.rigs and rig not in args.rigs.split(","):
+            continue
         spec = RigSpec.load(path)
         r = out["rigs"][rig] = {"bodies": len(spec.bodies), "dofs": len(spec.dofs), "rows": []}
         trainer, frozen, genomes_all, task, seeds = capture(spec, max(pops), args.seconds)
@@ -292,11 +323,18 @@ def report(m: dict) -> str:
     mc = m["machine"]
     loads = [row[k] for r in m["rigs"].values() for row in r["rows"] for k in ("load_before", "load_after")
              if k in row]
+    busy = max(loads) > mc["cpus"] + 0.5
     L.append(f"Machine: {mc['cpus']} CPUs ({mc['cpu']}), Python {mc['python']}, MuJoCo {mc['mujoco']}. It is "
              f"shared: the 1-minute load average during the run was {min(loads):.1f}–{max(loads):.1f} on "
-             f"{mc['cpus']} CPUs, so other jobs held part of the machine. Each timing is the median of "
+             f"{mc['cpus']} CPUs ({'so other jobs held part of the machine' if busy else 'mostly the benchmark itself'}"
+             f"). Each timing is the median of "
              f"{m['repeats']} runs, the variants of a row interleaved so that the noise hits them alike; "
-             f"compare figures within a row.\n")
+             f"compare figures within a row."
+             + ("" if not m.get("remeasured") else
+                " Re-measured later in a separate run of the same command (another job had taken the second "
+                "core during the first): " + ", ".join(f"{x['rig']} at {x['n']} ({x['when']})"
+                                                      for x in m["remeasured"]) + ".")
+             + "\n")
     L.append("## What a generation is here\n")
     L.append(f"The standing task (random pushes at the pelvis) with the posing module frozen underneath, "
              f"**one {sec:g} s episode per genome** (short, so that populations of 1000 fit this machine; "
@@ -349,7 +387,9 @@ def report(m: dict) -> str:
                  f"generation (per control step, whatever the batch) plus {b / sec * 1e3:.2f} ms per genome per "
                  f"simulated second.")
         L.append(f"- Serial work grows with the population: {big['serial_s'] / big['n'] * 1e3:.2f} ms per genome "
-                 f"at {big['n']}.")
+                 f"at {big['n']}"
+                 + (f", of which reproduction {big['reproduce_s']:.2f} s and speciation {big['speciate_s']:.2f} s "
+                    f"(out of {big['serial_s']:.2f} s)" if "reproduce_s" in big else "") + ".")
         gj, nj = big["genome_json_bytes"], big["network_json_bytes"]
         L.append(f"- A genome as JSON: {gj['0']} bytes as a `genome_to_dict` dict, {nj['0']} bytes in the network "
                  f"form the Ray backend sends (hidden nodes and enabled connections only), at generation 0; "
@@ -437,10 +477,14 @@ def report(m: dict) -> str:
              f"{nb / BANDWIDTH * 1e3:.0f} ms at 1 Gbit/s — small next to the serial part; results are 8 bytes per "
              f"genome. Genomes grow as evolution adds structure, and this grows with them.")
     if "ray_overhead_s" in big:
+        ohs = [row["ray_overhead_s"] for rr in m["rigs"].values() for row in rr["rows"]]
         L.append(f"- Ray on one machine, measured: {_f(big['ray_overhead_s'], 3)} s per generation over local at "
-                 f"{n} genomes ({big['ray_overhead_s'] / big['local_t2_s'] * 100:.0f} % of the local evaluation on "
-                 f"the same 2 cores), of which {big['ray_serialize_s'] * 1e3:.0f} ms is encoding on the driver and "
-                 f"{big['ray_worker_decode_s'] / max(1, r['ray_workers']) * 1e3:.0f} ms decoding per actor. Ray pays "
+                 f"{n} genomes ({big['ray_overhead_s'] / big['local_t2_s'] * 100:+.1f} % of the local evaluation on "
+                 f"the same 2 cores; {min(ohs):+.3f} to {max(ohs):+.3f} s over every row, both rigs). Its known "
+                 f"costs are {big['ray_serialize_s'] * 1e3:.0f} ms encoding on the driver and "
+                 f"{big['ray_worker_decode_s'] / max(1, r['ray_workers']) * 1e3:.0f} ms decoding per actor; they are "
+                 f"won back, probably, because two actors also run the numpy network pass in parallel, which the "
+                 f"local evaluator runs on one thread. So on one machine the backends cost the same, and Ray pays "
                  f"off only with more cores than one machine has.")
     L.append("")
     L.append("## Raw figures\n")
@@ -459,12 +503,26 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the raw figures here")
     ap.add_argument("--from-json", help="only rewrite the report from raw figures saved with --json")
     ap.add_argument("--no-ray", action="store_true")
+    ap.add_argument("--rigs", help="only these rigs (comma-separated)")
+    ap.add_argument("--merge-into", metavar="JSON", help="re-measure rows (--rigs, --populations) and replace them "
+                                                       "in these raw figures; the report lists them")
     a = ap.parse_args(argv)
     if a.from_json:
         with open(a.from_json) as fh:
             m = json.load(fh)
     else:
         m = measure(a)
+        if a.merge_into:
+            with open(a.merge_into) as fh:
+                base = json.load(fh)
+            when = time.strftime("%Y-%m-%d %H:%M")
+            for rig, r in m["rigs"].items():
+                rows = {row["n"]: row for row in base["rigs"][rig]["rows"]}
+                for row in r["rows"]:
+                    rows[row["n"]] = row
+                    base.setdefault("remeasured", []).append({"rig": rig, "n": row["n"], "when": when})
+                base["rigs"][rig]["rows"] = [rows[n] for n in sorted(rows)]
+            m = base
         if a.json:
             with open(a.json, "w") as fh:
                 json.dump(m, fh, indent=1)

@@ -20,16 +20,17 @@ Design (DESIGN.md section 7):
   hidden nodes ``[key, bias, response, activation, aggregation]`` and its enabled
   connections as columns of inputs, outputs and weights (floats round-trip exactly
   through JSON; ``compile_networks`` validates them on arrival). ``wire="genome"`` sends full
-  ``genome_to_dict`` dicts, validated by ``genome_from_dict``: 5x the bytes and
-  about 4x the encoding time on the driver, which is serial work (measured:
-  docs/scaling.md). A genome's fitness does not depend on its batch-mates
-  (bitwise), so chunks may go to any worker in any order.
+  ``genome_to_dict`` dicts, validated by ``genome_from_dict``: about 6x the bytes,
+  5x the encoding time on the driver (serial work) and 6x the decoding time on
+  the workers (measured: docs/scaling.md). A genome's fitness does not depend on
+  its batch-mates (bitwise, in batches of two or more: see ``_chunks``), so
+  chunks may go to any worker in any order.
 * **Frozen modules** are sent to each actor once, cached there by the SHA-256 of
   their JSON; tasks travel as ``TaskSettings`` dicts.
 * **Lost workers**: a chunk whose actor dies (process killed, node lost) is put
   back in the queue and re-run by another actor; the dead actor is replaced.
-  A chunk that kills ``max_attempts`` actors in a row is an error (it would
-  crash every worker). No generation is lost.
+  A chunk lost with ``max_attempts`` actors is an error (it would crash every
+  worker). No generation is lost.
 * Ray is imported only when a RayEvaluator is made: importing this module, or
   anything else in ``blender_hierneat``, never imports Ray (Blender's UI process
   must not load it).

@@ -21,7 +21,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 import neat  # noqa: E402
 
-from blender_hierneat.sim.neat_core import (  # noqa: E402
+from blender_hierneat.sim.neat import (  # noqa: E402
     Evolution, NeatSettings, compile_networks, make_neat_config)
 
 

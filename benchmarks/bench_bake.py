@@ -5,7 +5,7 @@
 Prints the best and median wall time of ``ops.bake.bake_trajectory`` (target <= 0.2 s).
 With ``--controller``: also ``hierneat.bake`` from that controller over the same
 frames at 24 fps with pushes and an animated Empty as reach target, split into
-sampling the target, simulating (``sim.playback.play``) and keying.
+sampling the target, simulating (``sim.control.playback.play``) and keying.
 """
 
 import argparse
@@ -31,9 +31,9 @@ def main(argv=None) -> int:
 
     import blender_hierneat
     from blender_hierneat.ops.bake import bake_trajectory
-    from blender_hierneat.sim.rig import RigSpec
-    from blender_hierneat.sim.rig_files import find_rig
-    from blender_hierneat.sim.trajectory import Trajectory, TrajectoryBody
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.rig.files import find_rig
+    from blender_hierneat.sim.control.trajectory import Trajectory, TrajectoryBody
 
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     blender_hierneat.register()
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
 def _bench_controller(bpy, obj, args) -> str:
     from blender_hierneat.ops import bake as bake_mod
     from blender_hierneat.ops import playback as playback_mod
-    from blender_hierneat.sim import playback as sim_playback
+    from blender_hierneat.sim.control import playback as sim_playback
 
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = 24, 1.0

@@ -19,7 +19,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 import neat  # noqa: E402
 from neat.reporting import ReporterSet  # noqa: E402
 
-from blender_hierneat.sim.neat_core import (  # noqa: E402
+from blender_hierneat.sim.neat import (  # noqa: E402
     FastGenome, HierReproduction, NeatSettings, make_neat_config, genome_to_dict)
 
 

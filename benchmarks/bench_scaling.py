@@ -38,13 +38,13 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
-from blender_hierneat.sim.evaluate import EpisodeRunner  # noqa: E402
-from blender_hierneat.sim.events import EventLog  # noqa: E402
-from blender_hierneat.sim.neat_json import genome_to_dict  # noqa: E402
-from blender_hierneat.sim.ray_backend import network_form  # noqa: E402  (imports no Ray)
-from blender_hierneat.sim.rig import RigSpec  # noqa: E402
-from blender_hierneat.sim.tasks import default_task, make_schedule  # noqa: E402
-from blender_hierneat.sim.train import Trainer, TrainSettings, local_fitness  # noqa: E402
+from blender_hierneat.sim.physics.episodes import EpisodeRunner  # noqa: E402
+from blender_hierneat.sim.training.events import EventLog  # noqa: E402
+from blender_hierneat.sim.neat.serial import genome_to_dict  # noqa: E402
+from blender_hierneat.sim.training.ray_backend import network_form  # noqa: E402  (imports no Ray)
+from blender_hierneat.sim.rig.spec import RigSpec  # noqa: E402
+from blender_hierneat.sim.physics.tasks import default_task, make_schedule  # noqa: E402
+from blender_hierneat.sim.training.trainer import Trainer, TrainSettings, local_fitness  # noqa: E402
 
 RIGS = {"humanoid16": os.path.join(ROOT, "rigs", "humanoid16.json"),
         "humanoid_large": os.path.join(ROOT, "rigs", "humanoid_large.json")}
@@ -120,7 +120,7 @@ def serial_part(spec: RigSpec, n: int, seconds: float, generations: int = 6) -> 
     # time reproduction and speciation inside the generation (wrapping the classes for this run only)
     import neat
 
-    from blender_hierneat.sim.neat_genome import HierReproduction
+    from blender_hierneat.sim.neat.genome import HierReproduction
 
     parts = {"reproduce": [], "speciate": []}
     originals = {"reproduce": (HierReproduction, HierReproduction.reproduce),
@@ -171,7 +171,7 @@ def measure(args) -> dict:
         r["inputs"], r["outputs"] = trainer.layout.n_inputs, trainer.layout.n_outputs
         ev = None
         if not args.no_ray:
-            from blender_hierneat.sim.ray_backend import RayEvaluator
+            from blender_hierneat.sim.training.ray_backend import RayEvaluator
 
             t0 = time.perf_counter()
             ev = RayEvaluator(spec, trainer.sim, trainer.layout, num_cpus=os.cpu_count())

@@ -231,7 +231,7 @@ def train(pkg, args) -> str:
                 return st.controller
             time.sleep(0.5)
     except KeyboardInterrupt:
-        from_jobs = importlib.import_module(pkg.__name__ + ".ops.jobs")
+        from_jobs = importlib.import_module(pkg.__name__ + ".sim.training.jobs")
         from_jobs.cancel_job(job)
         raise HeadlessError("interrupted: training cancelled") from None
 
@@ -390,7 +390,7 @@ def leave(code: int) -> None:
     except ImportError:
         sys.exit(code)
     if not getattr(bpy.app, "binary_path", "") and bpy.app.version < (4, 4, 0):
-        jobs = [m for name, m in list(sys.modules.items()) if name.endswith(".ops.jobs")]
+        jobs = [m for name, m in list(sys.modules.items()) if name.endswith(".sim.training.jobs")]
         for mod in jobs:
             mod.terminate_all()
         sys.stdout.flush()

@@ -21,8 +21,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from blender_hierneat.sim.rig import Roles  # noqa: E402
-from blender_hierneat.sim.rig_build import BoneInput, DofInput, bone_frame, build_rigspec  # noqa: E402
+from blender_hierneat.sim.rig.spec import Roles  # noqa: E402
+from blender_hierneat.sim.rig.build import BoneInput, DofInput, bone_frame, build_rigspec  # noqa: E402
 
 FORWARD = (0.0, -1.0, 0.0)
 UP = (0.0, 0.0, 1.0)

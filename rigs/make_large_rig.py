@@ -29,8 +29,8 @@ sys.path.insert(0, HERE)
 
 from make_default_rig import FORWARD, add_legs, ball, block, bone_adder, prism  # noqa: E402
 
-from blender_hierneat.sim.rig import Roles  # noqa: E402
-from blender_hierneat.sim.rig_build import BoneInput, DofInput, build_rigspec  # noqa: E402
+from blender_hierneat.sim.rig.spec import Roles  # noqa: E402
+from blender_hierneat.sim.rig.build import BoneInput, DofInput, build_rigspec  # noqa: E402
 
 
 def large_bones() -> list[BoneInput]:

@@ -9,10 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.layout import InputBuilder, make_layout
-from blender_hierneat.sim.mjcf import SENSOR_NAMES, build_mjcf, compile_model
-from blender_hierneat.sim.rig import RigSpec
-from blender_hierneat.sim.standing_check import rest_pose_stand
+from blender_hierneat.sim.physics.layout import InputBuilder, make_layout
+from blender_hierneat.sim.physics.mjcf import SENSOR_NAMES, build_mjcf, compile_model
+from blender_hierneat.sim.rig.spec import RigSpec
+from blender_hierneat.sim.physics.pd_check import rest_pose_stand
 from conftest import DEFAULT_RIG, RIGS, ROOT
 
 def _is_rig(path):

@@ -8,8 +8,8 @@ import os
 
 import pytest
 
-from blender_hierneat.sim.controller import Controller
-from blender_hierneat.sim.playback import evaluate_controller
+from blender_hierneat.sim.control.controller import Controller
+from blender_hierneat.sim.control.playback import evaluate_controller
 from conftest import RIGS
 
 PRETRAINED = os.path.join(RIGS, "humanoid16_controller.json")

@@ -12,8 +12,8 @@ import time
 
 import pytest
 
-from blender_hierneat.sim.rig import RigSpec
-from blender_hierneat.sim.train import Trainer, local_fitness
+from blender_hierneat.sim.rig.spec import RigSpec
+from blender_hierneat.sim.training.trainer import Trainer, local_fitness
 from conftest import DEFAULT_RIG, ROOT
 from test_train import tiny
 
@@ -26,10 +26,12 @@ def _no_ray_in(code: str) -> subprocess.CompletedProcess:
 
 # ------------------------------------------------------------ no Ray needed
 def test_nothing_but_ray_backend_imports_ray():
-    mods = sorted(os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(PKG, "sim", "*.py")))
-    mods = [m for m in mods if m not in ("__main__",)]
+    mods = sorted(os.path.relpath(p, PKG)[:-3].replace(os.sep, ".")
+                  for p in glob.glob(os.path.join(PKG, "sim", "**", "*.py"), recursive=True))
+    mods = [m.removesuffix(".__init__") for m in mods if not m.endswith("__main__")]
+    assert "sim.training.ray_backend" in mods and len(mods) > 25
     code = ("import sys, importlib\nimport blender_hierneat\n"
-            + "".join(f"importlib.import_module('blender_hierneat.sim.{m}')\n" for m in mods)
+            + "".join(f"importlib.import_module('blender_hierneat.{m}')\n" for m in mods)
             + "bad = sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.'))\n"
               "assert not bad, bad\nprint('ok')\n")
     r = _no_ray_in(code)
@@ -46,9 +48,9 @@ def test_nothing_but_ray_backend_imports_ray():
 
 def test_missing_ray_is_a_clear_error():
     code = ("import sys\nsys.modules['ray'] = None\n"
-            "from blender_hierneat.sim.rig import RigSpec\nfrom blender_hierneat.sim.mjcf import SimSettings\n"
-            "from blender_hierneat.sim.layout import make_layout\n"
-            "from blender_hierneat.sim.ray_backend import RayEvaluator, RayBackendError\n"
+            "from blender_hierneat.sim.rig.spec import RigSpec\nfrom blender_hierneat.sim.physics.mjcf import SimSettings\n"
+            "from blender_hierneat.sim.physics.layout import make_layout\n"
+            "from blender_hierneat.sim.training.ray_backend import RayEvaluator, RayBackendError\n"
             f"spec = RigSpec.load({DEFAULT_RIG!r})\n"
             "try:\n    RayEvaluator(spec, SimSettings(), make_layout(spec.dof_names))\n"
             "except RayBackendError as e:\n    print(e)\n")
@@ -61,7 +63,7 @@ def test_missing_ray_is_a_clear_error():
 ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'blender_hierneat[cluster]'); "
                                         "CI installs it")
 
-from blender_hierneat.sim.ray_backend import RayBackendError, RayEvaluator  # noqa: E402
+from blender_hierneat.sim.training.ray_backend import RayBackendError, RayEvaluator  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +187,7 @@ def _raylets() -> set:
 
 
 def test_cli_ray_backend_writes_the_same_controller_and_stops_its_cluster(tmp_path, ev):
-    from blender_hierneat.sim.tasks import default_task
+    from blender_hierneat.sim.physics.tasks import default_task
 
     posing = {**default_task("posing").to_dict(), "seconds": 1.0}
     (tmp_path / "s.json").write_text(json.dumps({"final_candidates": 2, "final_episodes": 2,

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.rig import RigError, RigSpec, colliders_from_vertices
+from blender_hierneat.sim.rig.spec import RigError, RigSpec, colliders_from_vertices
 from conftest import DEFAULT_RIG, ROOT
 
 
@@ -146,11 +146,11 @@ def test_save_is_atomic_and_leaves_no_temp(tmp_path):
 def test_sim_imports_without_bpy():
     code = ("import sys; sys.modules['bpy'] = None; sys.modules['mathutils'] = None; sys.modules['bmesh'] = None\n"
             "import blender_hierneat, blender_hierneat.sim\n"
-            "import blender_hierneat.sim.rig, blender_hierneat.sim.rig_build, blender_hierneat.sim.mjcf\n"
-            "import blender_hierneat.sim.layout, blender_hierneat.sim.cli\n"
+            "import blender_hierneat.sim.rig.spec, blender_hierneat.sim.rig.build, blender_hierneat.sim.physics.mjcf\n"
+            "import blender_hierneat.sim.physics.layout, blender_hierneat.sim.cli\n"
             "import pkgutil, importlib, blender_hierneat.sim as s\n"
-            "for m in pkgutil.iter_modules(s.__path__):\n"
-            "    if m.name != '__main__': importlib.import_module('blender_hierneat.sim.' + m.name)\n"
+            "for m in pkgutil.walk_packages(s.__path__, 'blender_hierneat.sim.'):\n"
+            "    if not m.name.endswith('__main__'): importlib.import_module(m.name)\n"
             "print('ok')")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.tasks import (PHASE_REACH, PHASE_RETURN, ReachSettings, TaskSettings,
+from blender_hierneat.sim.physics.tasks import (PHASE_REACH, PHASE_RETURN, ReachSettings, TaskSettings,
                                         default_task, fitness_fw, fitness_max, fsm_phase, make_schedule,
                                         sample_reach_target)
 
@@ -102,8 +102,8 @@ def test_task_settings_round_trip_and_validation():
 
 
 def test_dof_groups_follow_the_roles():
-    from blender_hierneat.sim.rig import RigSpec
-    from blender_hierneat.sim.tasks import dof_groups, match_dofs
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.physics.tasks import dof_groups, match_dofs
     from conftest import DEFAULT_RIG
 
     spec = RigSpec.load(DEFAULT_RIG)
@@ -119,10 +119,10 @@ def test_dof_groups_follow_the_roles():
 
 
 def test_seed_connections_start_every_genome_at_zero():
-    from blender_hierneat.sim.controller import task_inputs
-    from blender_hierneat.sim.layout import make_layout
-    from blender_hierneat.sim.rig import RigSpec
-    from blender_hierneat.sim.train import seed_pairs
+    from blender_hierneat.sim.control.controller import task_inputs
+    from blender_hierneat.sim.physics.layout import make_layout
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.training.trainer import seed_pairs
     from conftest import DEFAULT_RIG
 
     spec = RigSpec.load(DEFAULT_RIG)

@@ -9,13 +9,13 @@ import time
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.controller import Controller
-from blender_hierneat.sim.events import EventLog, read_events
-from blender_hierneat.sim.neat_genome import ControllerError
-from blender_hierneat.sim.playback import controller_network, evaluate_controller, play
-from blender_hierneat.sim.rig import RigSpec
-from blender_hierneat.sim.tasks import make_schedule
-from blender_hierneat.sim.train import Trainer, TrainSettings
+from blender_hierneat.sim.control.controller import Controller
+from blender_hierneat.sim.training.events import EventLog, read_events
+from blender_hierneat.sim.neat.genome import ControllerError
+from blender_hierneat.sim.control.playback import controller_network, evaluate_controller, play
+from blender_hierneat.sim.rig.spec import RigSpec
+from blender_hierneat.sim.physics.tasks import make_schedule
+from blender_hierneat.sim.training.trainer import Trainer, TrainSettings
 from conftest import DEFAULT_RIG, ROOT
 
 
@@ -25,7 +25,7 @@ def spec():
 
 
 def tiny(modules=("posing", "standing"), gens=2, **kw):
-    tasks = {"standing": {**__import__("blender_hierneat.sim.tasks", fromlist=["x"]).default_task("standing").to_dict(),
+    tasks = {"standing": {**__import__("blender_hierneat.sim.physics.tasks", fromlist=["x"]).default_task("standing").to_dict(),
                           "seconds": 2.0}}
     return TrainSettings(modules=list(modules), population=12, generations={m: gens for m in modules},
                          final_candidates=2, final_episodes=2, tasks=tasks, **kw)
@@ -80,7 +80,7 @@ def test_resume_continues_exactly(spec, trained, tmp_path):
                 trainer.cancel_requested.set()
             return ev
 
-    from blender_hierneat.sim.train import Cancelled
+    from blender_hierneat.sim.training.trainer import Cancelled
 
     trainer = Trainer(spec, tiny(), workers=1, events=StopAfter(progress=False), checkpoint_dir=str(tmp_path))
     with pytest.raises(Cancelled):
@@ -103,7 +103,7 @@ def test_controller_round_trip_and_bitwise_playback(trained):
     net = t.network(t.frozen, extra=([others[0], g, others[0]], task.name))
     in_batch = t.runner.run(net, 3, task, sched)
     # ... and the loaded controller, alone, on the same episode
-    from blender_hierneat.sim.evaluate import EpisodeRunner
+    from blender_hierneat.sim.physics.episodes import EpisodeRunner
 
     runner = EpisodeRunner(loaded.compiled_model(), loaded.layout, nthread=1)
     alone = runner.run(controller_network(loaded), 1, task, sched)
@@ -198,7 +198,7 @@ def test_cyclic_and_truncated_and_oversized_controllers(trained, tmp_path):
     p.write_text(text[: len(text) // 3])
     with pytest.raises(ControllerError, match="truncated|invalid|JSON"):
         Controller.load(str(p))
-    from blender_hierneat.sim import controller as cmod
+    from blender_hierneat.sim.control import controller as cmod
 
     old = cmod.MAX_CONTROLLER_BYTES
     cmod.MAX_CONTROLLER_BYTES = 1000
@@ -259,7 +259,7 @@ def test_cli_sigterm_writes_checkpoint_and_best_so_far(tmp_path):
 
 
 def test_row_sums_do_not_depend_on_the_batch():
-    from blender_hierneat.sim.evaluate import row_sums
+    from blender_hierneat.sim.physics.episodes import row_sums
 
     rng = np.random.default_rng(3)
     a = rng.normal(size=(7, 31)) * 10.0 ** rng.integers(-8, 8, size=(7, 31))
@@ -269,7 +269,7 @@ def test_row_sums_do_not_depend_on_the_batch():
 
 
 def test_a_diverging_or_nan_individual_fails_with_fitness_zero_and_the_others_go_on(trained):
-    from blender_hierneat.sim.evaluate import FAIL_DIVERGED
+    from blender_hierneat.sim.physics.episodes import FAIL_DIVERGED
 
     t, ctl, _, _ = trained
     good = t.network(ctl.modules)

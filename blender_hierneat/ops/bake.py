@@ -19,7 +19,7 @@ from typing import Optional
 import bpy
 import numpy as np
 
-from ..sim.trajectory import Trajectory, TrajectoryError, make_continuous
+from ..sim.control.trajectory import Trajectory, TrajectoryError, make_continuous
 
 BAKED_MARK = "hierneat_baked"
 _LEGACY = not (bpy.app.version >= (4, 4, 0))

@@ -14,7 +14,7 @@ from typing import Iterator
 
 import bpy
 
-from ..sim.rig import RigError
+from ..sim.rig.spec import RigError
 
 FORMATS = {"GLB": ".glb", "FBX": ".fbx"}
 

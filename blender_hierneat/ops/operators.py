@@ -15,10 +15,10 @@ import bpy
 from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from ..sim.rig import ROLE_NAMES, RigError, RigSpec, atomic_write_text
-from ..sim.rig_files import DEFAULT_RIG, find_rig
-from ..sim.trajectory import Trajectory, TrajectoryError
-from ..sim.neat_genome import ControllerError
+from ..sim.rig.spec import ROLE_NAMES, RigError, RigSpec, atomic_write_text
+from ..sim.rig.files import DEFAULT_RIG, find_rig
+from ..sim.control.trajectory import Trajectory, TrajectoryError
+from ..sim.neat.genome import ControllerError
 from . import bake as bake_mod
 from . import export as export_mod
 from . import playback as playback_mod
@@ -56,9 +56,9 @@ def resolve_path(path: str, what: str) -> str:
 
 
 def build_mjcf_text(spec: RigSpec) -> str:
-    """``sim.mjcf.build_mjcf``; a missing MuJoCo becomes a clear error."""
+    """``sim.physics.mjcf.build_mjcf``; a missing MuJoCo becomes a clear error."""
     try:
-        from ..sim.mjcf import build_mjcf
+        from ..sim.physics.mjcf import build_mjcf
 
         return build_mjcf(spec)
     except ImportError as exc:

@@ -13,8 +13,8 @@ import os
 
 import bpy
 
-from ..sim.rig import ROLE_NAMES
-from .jobs import can_resume
+from ..sim.rig.spec import ROLE_NAMES
+from ..sim.training.jobs import can_resume
 from .props import MODULES
 
 

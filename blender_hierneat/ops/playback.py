@@ -1,6 +1,6 @@
 """Playing a controller for the scene (``hierneat.bake`` with a controller).
 
-What is simulated comes from :func:`..sim.playback.play`; this module only
+What is simulated comes from :func:`..sim.control.playback.play`; this module only
 turns the scene into its arguments: the duration from the frame range and
 fps, the enabled modules from the panel's toggles, and the reach target from
 a scene object's world position, sampled on the scene frames and resampled to
@@ -16,8 +16,8 @@ from typing import Optional, Sequence
 import bpy
 import numpy as np
 
-from ..sim.controller import Controller
-from ..sim.trajectory import Trajectory
+from ..sim.control.controller import Controller
+from ..sim.control.trajectory import Trajectory
 from .bake import scene_fps
 
 _CONTROLLERS: dict[str, tuple[tuple, Controller]] = {}
@@ -110,7 +110,7 @@ def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Contr
     if reach and target is not None:
         target_world = sample_world_positions(scene, target, frame_start, fps, steps, hz) + \
             world_to_sim_offset(arm_obj, ctl)
-    from ..sim.playback import play
+    from ..sim.control.playback import play
 
     return play(ctl, enabled=list(enabled) if enabled is not None else None, seconds=seconds, fps=fps,
                 pushes=pushes, reach=reach, seed=seed, target_world=target_world)

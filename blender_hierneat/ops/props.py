@@ -17,8 +17,8 @@ The operators turn these into plain ``sim`` dataclasses (:func:`import_options`)
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from ..sim.armature_import import ImportOptions
-from ..sim.rig import ROLE_NAMES
+from ..sim.rig.armature import ImportOptions
+from ..sim.rig.spec import ROLE_NAMES
 
 # Blender 5.0 warns when a '//' path is stored in a path property without this option (older ones lack it).
 BLEND_RELATIVE = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (5, 0, 0) else set()

@@ -22,10 +22,10 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from ..sim.armature_import import BoneMeta, DofMeta, RigMeta
-from ..sim.bone_names import classify_bone
-from ..sim.rig import Body, Collider, RigSpec
-from ..sim.rig_build import quat_mul, quat_to_mat
+from ..sim.rig.armature import BoneMeta, DofMeta, RigMeta
+from ..sim.rig.bone_names import classify_bone
+from ..sim.rig.spec import Body, Collider, RigSpec
+from ..sim.rig.build import quat_mul, quat_to_mat
 
 BONE_META_KEY = "hierneat"
 RIG_META_KEY = "hierneat_rig"

@@ -5,7 +5,7 @@ Reads everything in WORLD space through world matrices, so scaled (Mixamo's
 from the EVALUATED depsgraph (modifiers applied) with the armature switched to
 its rest position for the duration (restored in ``finally``). Which bones
 become bodies, the roles and the DoFs are decided by
-:func:`blender_hierneat.sim.armature_import.rigspec_from_armature` (see its
+:func:`blender_hierneat.sim.rig.armature.rigspec_from_armature` (see its
 module doc for the rules and fallbacks).
 """
 
@@ -17,9 +17,9 @@ from typing import Iterator, Optional
 import bpy
 import numpy as np
 
-from ..sim.armature_import import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone, RigMeta,
+from ..sim.rig.armature import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone, RigMeta,
                                    orthonormal_bone_frame, rigspec_from_armature)
-from ..sim.rig import RigError, RigSpec
+from ..sim.rig.spec import RigError, RigSpec
 from .rig_create import BONE_META_KEY, RIG_META_KEY
 
 WEIGHT_EPSILON = 1e-6

@@ -27,9 +27,9 @@ import bpy
 from bpy.app.handlers import persistent
 from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from ..sim.neat_genome import ControllerError
-from ..sim.rig import RigError
-from . import jobs
+from ..sim.neat.genome import ControllerError
+from ..sim.rig.spec import RigError
+from ..sim.training import jobs
 from .props import BLEND_RELATIVE, import_options
 from .rig_extract import extract_rigspec, find_armature
 

@@ -14,16 +14,16 @@ import sys
 from typing import Optional
 
 def _load_rig(path: Optional[str]):
-    from .rig import RigSpec
+    from .rig.spec import RigSpec
 
-    from .rig_files import find_rig
+    from .rig.files import find_rig
 
     return RigSpec.load(path or find_rig())
 
 
 def cmd_mjcf(args) -> int:
-    from .mjcf import SimSettings, build_mjcf
-    from .rig import atomic_write_text
+    from .physics.mjcf import SimSettings, build_mjcf
+    from .rig.spec import atomic_write_text
 
     spec = _load_rig(args.rig)
     xml = build_mjcf(spec, SimSettings(), with_meshes=not args.no_meshes)
@@ -36,8 +36,8 @@ def cmd_mjcf(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    from .mjcf import compile_model
-    from .standing_check import rest_pose_stand
+    from .physics.mjcf import compile_model
+    from .physics.pd_check import rest_pose_stand
 
     spec = _load_rig(args.rig)
     cm = compile_model(spec)
@@ -47,7 +47,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_bench_raw(args) -> int:
-    from .bench_raw import run
+    from .bench.raw import run
 
     spec = _load_rig(args.rig)
     print(json.dumps(run(spec, seconds=args.seconds, nbatch=args.batch)))
@@ -59,14 +59,14 @@ QUICK_BUDGET = {"population": 40, "generations": {"posing": 6, "standing": 6, "r
 
 def cmd_demo(args) -> int:
     """The main job on a rig: model, rest-pose check, train (hierarchical and baseline), evaluate, plot."""
-    from .controller import Controller
-    from .events import EventLog
-    from .mjcf import SimSettings, build_mjcf, compile_model
-    from .playback import evaluate_controller
-    from .plot import plot_runs
-    from .rig import atomic_write_text
-    from .standing_check import rest_pose_stand
-    from .train import Trainer, TrainSettings
+    from .control.controller import Controller
+    from .training.events import EventLog
+    from .physics.mjcf import SimSettings, build_mjcf, compile_model
+    from .control.playback import evaluate_controller
+    from .training.plot import plot_runs
+    from .rig.spec import atomic_write_text
+    from .physics.pd_check import rest_pose_stand
+    from .training.trainer import Trainer, TrainSettings
 
     out = args.out
     os.makedirs(out, exist_ok=True)
@@ -139,8 +139,8 @@ def _positive_int(text: str) -> int:
 
 
 def cmd_train(args) -> int:
-    from .train import Cancelled, Trainer, TrainSettings, install_stop_handlers
-    from .events import EventLog
+    from .training.trainer import Cancelled, Trainer, TrainSettings, install_stop_handlers
+    from .training.events import EventLog
 
     if args.address and args.backend != "ray":
         raise ValueError("--address needs --backend ray")
@@ -170,7 +170,7 @@ def cmd_train(args) -> int:
             settings.validate()
             trainer = Trainer(spec, settings, workers=args.workers, events=events, checkpoint_dir=args.resume)
         if args.backend == "ray":  # Ray is imported only here, never by the rest of the package
-            from .ray_backend import RayBackendError, RayEvaluator
+            from .training.ray_backend import RayBackendError, RayEvaluator
 
             try:
                 evaluator = RayEvaluator(trainer.spec, trainer.sim, trainer.layout, address=args.address,
@@ -210,8 +210,8 @@ def cmd_train(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from .controller import Controller
-    from .playback import evaluate_controller
+    from .control.controller import Controller
+    from .control.playback import evaluate_controller
 
     ctl = Controller.load(args.controller)
     out = evaluate_controller(ctl, enabled=_modules_arg(args.modules), trials=args.trials, seed=args.seed,
@@ -219,15 +219,15 @@ def cmd_evaluate(args) -> int:
     text = json.dumps(out)
     print(text)
     if args.out:
-        from .rig import atomic_write_text
+        from .rig.spec import atomic_write_text
 
         atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
     return 0
 
 
 def cmd_play(args) -> int:
-    from .controller import Controller
-    from .playback import play
+    from .control.controller import Controller
+    from .control.playback import play
 
     ctl = Controller.load(args.controller)
     traj, res = play(ctl, enabled=_modules_arg(args.modules), seconds=args.seconds, fps=args.fps,
@@ -241,14 +241,14 @@ def cmd_play(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .plot import plot_runs
+    from .training.plot import plot_runs
 
     print(plot_runs(args.events, args.out))
     return 0
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_bench
+    from .bench.evaluation import run_bench
 
     spec = _load_rig(args.rig)
     result = run_bench(spec, population=args.population, seconds=args.seconds, repeats=args.repeats,
@@ -350,7 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    from .rig import RigError
+    from .rig.spec import RigError
 
     args = build_parser().parse_args(argv)
     try:

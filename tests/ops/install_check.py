@@ -35,7 +35,7 @@ result["mujoco_file"] = mujoco.__file__
 result["neat_file"] = neat.__file__
 
 result["add_humanoid"] = sorted(bpy.ops.hierneat.add_humanoid())
-rig_files = importlib.import_module("bl_ext.user_default.blender_hierneat.sim.rig_files")
+rig_files = importlib.import_module("bl_ext.user_default.blender_hierneat.sim.rig.files")
 result["rig_path"] = rig_files.find_rig()
 xml = os.path.join(out_dir, "installed.xml")
 result["export_mjcf"] = sorted(bpy.ops.hierneat.export_mjcf(filepath=xml))
@@ -47,7 +47,7 @@ result["panel"] = bpy.types.Panel.bl_rna_get_subclass_py("HIERNEAT_PT_main") is 
 import time  # noqa: E402
 
 training = importlib.import_module("bl_ext.user_default.blender_hierneat.ops.training")
-jobs = importlib.import_module("bl_ext.user_default.blender_hierneat.ops.jobs")
+jobs = importlib.import_module("bl_ext.user_default.blender_hierneat.sim.training.jobs")
 tr = bpy.context.scene.hierneat.training
 tr.train_standing = tr.train_reaching = False
 tr.population, tr.generations = 12, 1

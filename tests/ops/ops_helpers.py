@@ -70,7 +70,7 @@ def bone_rot(head, tail):
     """The bone frame used for BIPED bones (roll: Z forward for vertical bones, up otherwise)."""
     import numpy as np
 
-    from blender_hierneat.sim.rig_build import bone_frame
+    from blender_hierneat.sim.rig.build import bone_frame
 
     d = np.subtract(tail, head)
     up = (0, -1, 0) if abs(d[2]) > 0.5 * np.linalg.norm(d) else (0, 0, 1)
@@ -93,8 +93,8 @@ def small_spec(meshless=("head",)):
     have no mesh and get rig_build's fallback capsule."""
     import numpy as np
 
-    from blender_hierneat.sim.rig import Roles
-    from blender_hierneat.sim.rig_build import BoneInput, DofInput, build_rigspec
+    from blender_hierneat.sim.rig.spec import Roles
+    from blender_hierneat.sim.rig.build import BoneInput, DofInput, build_rigspec
 
     bones = []
     for name, (parent, head, tail) in BIPED.items():
@@ -260,7 +260,7 @@ def tiny_settings_file(folder) -> str:
     """A --settings JSON for tiny, fast runs: a 2 s standing task, 2 final candidates x 2 episodes."""
     import json
 
-    from blender_hierneat.sim.tasks import default_task
+    from blender_hierneat.sim.physics.tasks import default_task
 
     path = os.path.join(str(folder), "tiny_settings.json")
     data = {**TINY_SETTINGS, "tasks": {"standing": {**default_task("standing").to_dict(), "seconds": 2.0}}}

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.armature_import import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone,
+from blender_hierneat.sim.rig.armature import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone,
                                                   orthonormal_bone_frame, rigspec_from_armature)
-from blender_hierneat.sim.rig import RigError
-from blender_hierneat.sim.rig_build import bone_frame
+from blender_hierneat.sim.rig.spec import RigError
+from blender_hierneat.sim.rig.build import bone_frame
 
 # A small biped, facing -Y, Z up: name -> (parent, head, tail)
 BIPED = {
@@ -74,7 +74,7 @@ def test_every_bone_with_geometry_becomes_a_body():
     assert [d.axis for d in spec.body("shin.L").dofs] == [(1.0, 0.0, 0.0)]
     assert len(spec.body("forearm.R").dofs) == 1 and len(spec.body("toe.R").dofs) == 1
     assert len(spec.body("thigh.L").dofs) == 3 and spec.body("hips").dofs == []
-    from blender_hierneat.sim.rig_build import GAIN_TABLE
+    from blender_hierneat.sim.rig.build import GAIN_TABLE
 
     assert spec.body("shin.L").dofs[0].kp == GAIN_TABLE["knee"]
     assert spec.body("thigh.L").dofs[0].kp == GAIN_TABLE["hip"]

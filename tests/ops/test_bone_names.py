@@ -2,8 +2,8 @@
 
 import pytest
 
-from blender_hierneat.sim.bone_names import classify_bone, sanitise_name, split_side, unique_names
-from blender_hierneat.sim.armature_import import guess_roles
+from blender_hierneat.sim.rig.bone_names import classify_bone, sanitise_name, split_side, unique_names
+from blender_hierneat.sim.rig.armature import guess_roles
 
 
 @pytest.mark.parametrize("name, part, side", [
@@ -35,7 +35,7 @@ def test_classify_common_naming_schemes(name, part, side):
 
 
 def test_kinds_follow_the_gain_table():
-    from blender_hierneat.sim.rig_build import GAIN_TABLE
+    from blender_hierneat.sim.rig.build import GAIN_TABLE
 
     assert classify_bone("DEF-shin.L").kind == "knee"
     assert classify_bone("mixamorig:RightForeArm").kind == "elbow"

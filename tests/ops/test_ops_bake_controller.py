@@ -10,8 +10,8 @@ from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 from blender_hierneat.ops import playback as playback_mod  # noqa: E402
 from blender_hierneat.ops.props import enabled_modules  # noqa: E402
-from blender_hierneat.sim import playback as sim_playback  # noqa: E402
-from blender_hierneat.sim.trajectory import Trajectory  # noqa: E402
+from blender_hierneat.sim.control import playback as sim_playback  # noqa: E402
+from blender_hierneat.sim.control.trajectory import Trajectory  # noqa: E402
 
 
 @pytest.fixture(scope="module")

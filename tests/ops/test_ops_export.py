@@ -15,7 +15,7 @@ from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 from blender_hierneat.ops import export as export_mod  # noqa: E402
 from blender_hierneat.ops.bake import bake_trajectory  # noqa: E402
-from blender_hierneat.sim.rig import RigSpec  # noqa: E402
+from blender_hierneat.sim.rig.spec import RigSpec  # noqa: E402
 from test_ops_bake import random_trajectory, world_pose  # noqa: E402
 
 GLTF_VALIDATOR = "gltf-validator@2.0.0-dev.3.10"

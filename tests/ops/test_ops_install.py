@@ -61,8 +61,8 @@ def test_installed_zip_runs_as_bl_ext_user_default(zips, tmp_path):
     assert result["mujoco_file"].startswith(ext) and result["neat_file"].startswith(ext)
     assert result["add_humanoid"] == ["FINISHED"] and result["export_mjcf"] == ["FINISHED"]
     assert result["rig_path"].startswith(ext)              # the rig data shipped inside the zip
-    from blender_hierneat.sim.mjcf import build_mjcf
-    from blender_hierneat.sim.rig import RigSpec
+    from blender_hierneat.sim.physics.mjcf import build_mjcf
+    from blender_hierneat.sim.rig.spec import RigSpec
     import mujoco
 
     ref = mujoco.MjModel.from_xml_string(build_mjcf(RigSpec.load(os.path.join(ROOT, "rigs", "humanoid16.json"))))

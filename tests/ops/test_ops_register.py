@@ -55,8 +55,8 @@ def test_unregister_after_a_failed_operator_still_works(addon):
 
 def test_package_imports_without_bpy():
     code = ("import sys; sys.modules['bpy'] = None\n"
-            "import blender_hierneat, blender_hierneat.sim.trajectory, blender_hierneat.sim.armature_import\n"
-            "import blender_hierneat.sim.bone_names, blender_hierneat.sim.rig_files\n"
+            "import blender_hierneat, blender_hierneat.sim.control.trajectory, blender_hierneat.sim.rig.armature\n"
+            "import blender_hierneat.sim.rig.bone_names, blender_hierneat.sim.rig.files\n"
             "assert 'bpy' not in [m for m in sys.modules if sys.modules[m] is not None]\n"
             "print('ok')\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,

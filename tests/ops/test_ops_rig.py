@@ -12,8 +12,8 @@ bpy = pytest.importorskip("bpy", reason=BPY_REASON)
 from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 from blender_hierneat.ops.rig_extract import extract_rigspec  # noqa: E402
-from blender_hierneat.sim.armature_import import ImportOptions  # noqa: E402
-from blender_hierneat.sim.rig import RigSpec  # noqa: E402
+from blender_hierneat.sim.rig.armature import ImportOptions  # noqa: E402
+from blender_hierneat.sim.rig.spec import RigSpec  # noqa: E402
 
 
 def _export_json(tmp_path, name="rig.json"):
@@ -55,7 +55,7 @@ def test_round_trip_of_a_rig_with_meshless_bodies(tmp_path):
 
 def test_export_mjcf_equals_the_sim_model(tmp_path):
     mujoco = pytest.importorskip("mujoco")
-    from blender_hierneat.sim.mjcf import build_mjcf
+    from blender_hierneat.sim.physics.mjcf import build_mjcf
 
     assert bpy.ops.hierneat.add_humanoid() == {"FINISHED"}
     path = tmp_path / "humanoid.xml"

@@ -16,9 +16,10 @@ from ops_helpers import BPY_REASON, ROOT, process_gone, tiny_settings_file
 bpy = pytest.importorskip("bpy", reason=BPY_REASON)
 from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
-from blender_hierneat.ops import jobs, panel, training  # noqa: E402
-from blender_hierneat.sim.controller import Controller  # noqa: E402
-from blender_hierneat.sim.events import read_events  # noqa: E402
+from blender_hierneat.ops import panel, training  # noqa: E402
+from blender_hierneat.sim.training import jobs  # noqa: E402
+from blender_hierneat.sim.control.controller import Controller  # noqa: E402
+from blender_hierneat.sim.training.events import read_events  # noqa: E402
 from test_ops_panel import RecordingLayout  # noqa: E402
 
 
@@ -165,7 +166,7 @@ def test_a_worker_that_dies_without_an_event_is_reported_with_its_output(tmp_pat
 
 
 def test_panel_defaults_are_the_trainers():
-    from blender_hierneat.sim.train import TrainSettings
+    from blender_hierneat.sim.training.trainer import TrainSettings
 
     tr = bpy.context.scene.hierneat.training
     default = TrainSettings()

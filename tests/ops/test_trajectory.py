@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.rig import RigSpec
-from blender_hierneat.sim.rig_build import quat_mul
-from blender_hierneat.sim.trajectory import (TRAJECTORY_FORMAT, Trajectory, TrajectoryBody, TrajectoryError,
+from blender_hierneat.sim.rig.spec import RigSpec
+from blender_hierneat.sim.rig.build import quat_mul
+from blender_hierneat.sim.control.trajectory import (TRAJECTORY_FORMAT, Trajectory, TrajectoryBody, TrajectoryError,
                                              make_continuous, states_from_trajectory, trajectory_from_states)
 
 from ops_helpers import DEFAULT_RIG
@@ -82,7 +82,7 @@ def test_from_states_recovers_mujoco_joint_angles():
     """Pose the default rig's MuJoCo model by joint angles; the trajectory's pose-bone
     rotation of each body must be the product of its hinge rotations."""
     mujoco = pytest.importorskip("mujoco")
-    from blender_hierneat.sim.mjcf import build_mjcf
+    from blender_hierneat.sim.physics.mjcf import build_mjcf
 
     spec = RigSpec.load(DEFAULT_RIG)
     model = mujoco.MjModel.from_xml_string(build_mjcf(spec, with_meshes=False))

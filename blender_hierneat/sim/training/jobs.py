@@ -7,7 +7,7 @@ hold open and never write: when Blender dies the pipe closes and the worker
 (``--watch-stdin``) checkpoints, writes its best controller and exits.
 
 :func:`poll_job` is the one way to follow a job: it reads the new event lines
-(:func:`..sim.events.read_events`), checks the process and returns a
+(:func:`.events.read_events`), checks the process and returns a
 :class:`JobStatus`. The panel's timer calls it; so do headless code and tests
 (timers never fire in background mode). Nothing here waits for the worker,
 except :func:`terminate_all` at exit.
@@ -24,9 +24,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
-from ..sim.events import read_events
+from .events import read_events
 
-PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 # The package's import name for the worker: the folder name (an extension is imported by
 # Blender as bl_ext.<repo>.blender_hierneat, but its folder is plain blender_hierneat).
 WORKER_MODULE = os.path.basename(PACKAGE_DIR) + ".sim"
@@ -52,7 +52,7 @@ class TrainRequest:
 
     def stages(self) -> list[tuple[str, int]]:
         """(module or ``baseline_<module>``, generations) in training order, as the trainer runs them."""
-        from ..sim.train import TrainSettings
+        from .trainer import TrainSettings
 
         s = TrainSettings(modules=list(self.modules), baseline=self.baseline, seed=self.seed,
                           population=self.population)
@@ -246,7 +246,7 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
         import json
         from dataclasses import asdict
 
-        from ..sim.rig import atomic_write_text
+        from ..rig.spec import atomic_write_text
 
         atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": asdict(request)}, indent=1))
     kw: dict = {}

@@ -13,14 +13,15 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Optional, Sequence
 
-from .layout import CONTROL_INPUTS, Layout, make_layout
-from .mjcf import CompiledModel, SimSettings, build_mjcf, compile_model
-from .neat_genome import ControllerError, NeatSettings, make_neat_config
-from .neat_json import genome_from_dict, genome_to_dict, loads_strict
-from .rig import RigError, RigSpec, atomic_write_text, load_json_file
-from .tasks import TaskSettings
+from ..physics.layout import CONTROL_INPUTS, Layout, make_layout
+from ..physics.mjcf import CompiledModel, SimSettings, build_mjcf, compile_model
+from ..neat.genome import ControllerError, NeatSettings, make_neat_config
+from ..neat.serial import genome_from_dict, genome_to_dict, loads_strict
+from ..rig.spec import RigError, RigSpec, atomic_write_text, load_json_file
+from ..physics.tasks import TaskSettings
 
 CONTROLLER_FORMAT = "hierneat-controller/1"
 MAX_CONTROLLER_BYTES = 256 * 1024 * 1024
@@ -180,3 +181,9 @@ class Controller:
 
 def mjcf_hash(xml: str) -> str:
     return hashlib.sha256(xml.encode()).hexdigest()
+
+
+def masked(genome, allowed: set):
+    """A read-only view of a genome without connections from inputs it may not read."""
+    conns = {k: c for k, c in genome.connections.items() if k[0] >= 0 or k[0] in allowed}
+    return SimpleNamespace(key=genome.key, nodes=genome.nodes, connections=conns)

@@ -18,7 +18,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .rig import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
+from .spec import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
 
 BOX_ROLES = ("left_foot", "right_foot", "left_toes", "right_toes")
 

@@ -18,7 +18,7 @@ import math
 
 from neat.attributes import BoolAttribute, FloatAttribute, StringAttribute
 
-from .neat_genome import OUTPUT_NODE_ATTRIBUTES, ControllerError
+from .genome import OUTPUT_NODE_ATTRIBUTES, ControllerError
 
 __all__ = ["genome_to_dict", "genome_from_dict", "loads_strict", "dumps_strict",
            "find_cycle", "MAX_GENES"]

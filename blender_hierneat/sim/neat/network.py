@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from .neat_genome import ControllerError
+from .genome import ControllerError
 
 __all__ = ["BatchedNet", "compile_networks", "ACTIVATIONS"]
 

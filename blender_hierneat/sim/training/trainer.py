@@ -23,22 +23,21 @@ import threading
 import time
 from fnmatch import fnmatch
 from dataclasses import asdict, dataclass, field
-from types import SimpleNamespace
 from typing import Optional, Sequence
 
 import numpy as np
 
-from .controller import Controller, Module, mjcf_hash, task_inputs
-from .evaluate import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
+from ..control.controller import Controller, Module, masked, mjcf_hash, task_inputs
+from ..physics.episodes import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
 from .events import EventLog
-from .layout import make_layout
-from .mjcf import SimSettings, build_mjcf, compile_model
-from .neat_evolution import Evolution
-from .neat_genome import ControllerError, NeatSettings, make_neat_config
-from .neat_json import genome_from_dict, genome_to_dict, loads_strict
-from .neat_net import compile_networks
-from .rig import RigSpec, atomic_write_text
-from .tasks import TASKS, TaskSettings, default_task, fitness_max, make_schedule, match_dofs
+from ..physics.layout import make_layout
+from ..physics.mjcf import SimSettings, build_mjcf, compile_model
+from ..neat.evolution import Evolution
+from ..neat.genome import ControllerError, NeatSettings, make_neat_config
+from ..neat.serial import genome_from_dict, genome_to_dict, loads_strict
+from ..neat.network import compile_networks
+from ..rig.spec import RigSpec, atomic_write_text
+from ..physics.tasks import TASKS, TaskSettings, default_task, fitness_max, make_schedule, match_dofs
 
 CHECKPOINT_FORMAT = "hierneat-checkpoint/1"
 MAX_SEED = 2 ** 31 - 1
@@ -166,12 +165,6 @@ def add_seed_connections(evo: Evolution, pairs: Sequence[tuple[int, int]]) -> No
                 c.weight = 0.0
                 c.enabled = True
                 g.connections[key] = c
-
-
-def masked(genome, allowed: set):
-    """A read-only view of a genome without connections from inputs it may not read."""
-    conns = {k: c for k, c in genome.connections.items() if k[0] >= 0 or k[0] in allowed}
-    return SimpleNamespace(key=genome.key, nodes=genome.nodes, connections=conns)
 
 
 class Trainer:

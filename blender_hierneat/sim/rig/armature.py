@@ -47,8 +47,8 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from .bone_names import BoneClass, classify_bone, unique_names
-from .rig import ROLE_NAMES, RigError, RigSpec, Roles
-from .rig_build import BoneInput, DofInput, build_rigspec
+from .spec import ROLE_NAMES, RigError, RigSpec, Roles
+from .build import BoneInput, DofInput, build_rigspec
 
 META_FORMAT = "hierneat-bone-meta/1"
 RIG_META_FORMAT = "hierneat-rig-meta/1"

@@ -1,6 +1,6 @@
 """Evaluate a population on a Ray cluster: the same fitness values as the local backend, bit for bit.
 
-    from blender_hierneat.sim.ray_backend import RayEvaluator
+    from blender_hierneat.sim.training.ray_backend import RayEvaluator
     ev = RayEvaluator(spec, sim, layout, address="auto")      # or None: a local cluster on 127.0.0.1
     trainer = Trainer(spec, settings, evaluator=ev)            # or trainer.evaluator = ev
     ...
@@ -88,12 +88,15 @@ def _dumps(obj) -> bytes:
 
 def sim_source_hash() -> str:
     """SHA-256 over the sources of blender_hierneat.sim (what decides a fitness value)."""
-    here = os.path.dirname(os.path.abspath(__file__))
+    sim_dir = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     h = hashlib.sha256()
-    for name in sorted(os.listdir(here)):
-        if name.endswith(".py"):
-            with open(os.path.join(here, name), "rb") as fh:
-                h.update(name.encode() + b"\0" + fh.read() + b"\0")
+    for folder, dirs, files in sorted(os.walk(sim_dir)):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(files):
+            if name.endswith(".py"):
+                rel = os.path.relpath(os.path.join(folder, name), sim_dir).replace(os.sep, "/")
+                with open(os.path.join(folder, name), "rb") as fh:
+                    h.update(rel.encode() + b"\0" + fh.read() + b"\0")
     return h.hexdigest()
 
 
@@ -147,7 +150,7 @@ def from_network_form(v) -> SimpleNamespace:
 
 def module_payload(module, config) -> tuple[str, bytes]:
     """(sha256, JSON bytes) of a frozen Module: name, task dict, inputs, genome dict."""
-    from .neat_json import genome_to_dict
+    from ..neat.serial import genome_to_dict
 
     body = _dumps({"name": module.name, "task": module.task.to_dict(), "inputs": list(module.inputs),
                    "genome": genome_to_dict(module.genome, config)})
@@ -158,10 +161,10 @@ class _Worker:
     """The actor: a Trainer built like the driver's (model, layout, EpisodeRunner), no evolution."""
 
     def __init__(self, rig_json: str, sim: dict, nthread: int):
-        from .mjcf import SimSettings
-        from .neat_genome import NeatSettings, make_neat_config
-        from .rig import RigSpec
-        from .train import Trainer, TrainSettings
+        from ..physics.mjcf import SimSettings
+        from ..neat.genome import NeatSettings, make_neat_config
+        from ..rig.spec import RigSpec
+        from .trainer import Trainer, TrainSettings
 
         spec = RigSpec.from_json(rig_json)
         self.owner = Trainer(spec, TrainSettings(), workers=nthread, sim=SimSettings.from_dict(sim))
@@ -171,17 +174,17 @@ class _Worker:
         self.chunks = 0
 
     def info(self) -> dict:
-        from .controller import mjcf_hash
+        from ..control.controller import mjcf_hash
 
         return {"pid": os.getpid(), "host": socket.gethostname(), "versions": _versions(),
                 "mjcf_sha256": mjcf_hash(self.owner.xml), "layout": self.owner.layout.to_dict()}
 
     def evaluate(self, frozen: list, new_modules: dict, chunk: bytes, task: dict, seeds: list,
                  wire: str = "network") -> dict:
-        from .controller import Module
-        from .neat_json import genome_from_dict, loads_strict
-        from .tasks import TaskSettings
-        from .train import local_fitness
+        from ..control.controller import Module
+        from ..neat.serial import genome_from_dict, loads_strict
+        from ..physics.tasks import TaskSettings
+        from .trainer import local_fitness
 
         t0 = time.perf_counter()
         for h, body in new_modules.items():
@@ -242,9 +245,9 @@ class RayEvaluator:
                  num_workers: Optional[int] = None, chunk_size: Optional[int] = None, nthread: int = 1,
                  num_cpus: Optional[int] = None, max_attempts: int = 3, stall_timeout: float = 600.0,
                  max_in_flight: int = 1, wire: str = "network"):
-        from .controller import mjcf_hash
-        from .mjcf import build_mjcf
-        from .neat_genome import NeatSettings, make_neat_config
+        from ..control.controller import mjcf_hash
+        from ..physics.mjcf import build_mjcf
+        from ..neat.genome import NeatSettings, make_neat_config
 
         ray = _import_ray()
         self._ray = ray
@@ -295,7 +298,7 @@ class RayEvaluator:
             saved = {k: os.environ.get(k) for k in ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "RAY_USAGE_STATS_ENABLED")}
             os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"     # every Ray server on 127.0.0.1
             os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
-            pkg_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+            pkg_parent = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
             pypath = os.pathsep.join(p for p in (pkg_parent, os.environ.get("PYTHONPATH")) if p)
             # Ray reads RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER once, at import: the environment variable
             # reaches the processes it starts; the driver's copy of the flag is set here.
@@ -408,8 +411,8 @@ class RayEvaluator:
 
     def evaluate(self, frozen_modules: Sequence, genomes: list, task, seeds: Sequence[int]) -> np.ndarray:
         """Mean fitness per genome (with the frozen modules), one episode per seed: = local_fitness."""
-        from .neat_json import genome_to_dict
-        from .train import Cancelled
+        from ..neat.serial import genome_to_dict
+        from .trainer import Cancelled
 
         ray = self._ray
         t_start = time.perf_counter()

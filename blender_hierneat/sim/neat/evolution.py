@@ -29,8 +29,8 @@ import neat
 from neat.reporting import ReporterSet
 from neat.species import Species
 
-from .neat_genome import ControllerError, HierReproduction, NeatSettings
-from .neat_json import dumps_strict, genome_from_dict, genome_to_dict, loads_strict
+from .genome import ControllerError, HierReproduction, NeatSettings
+from .serial import dumps_strict, genome_from_dict, genome_to_dict, loads_strict
 
 __all__ = ["Evolution", "STATE_FORMAT", "validate_seed"]
 

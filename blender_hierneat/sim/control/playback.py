@@ -12,12 +12,11 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .controller import Controller, task_inputs
-from .evaluate import FAIL_FELL, FAIL_NAMES, EpisodeRunner
-from .neat_net import compile_networks
-from .tasks import PushSettings, ReachSettings, default_task, make_schedule
+from .controller import Controller, masked, task_inputs
+from ..physics.episodes import FAIL_FELL, FAIL_NAMES, EpisodeRunner
+from ..neat.network import compile_networks
+from ..physics.tasks import PushSettings, ReachSettings, default_task, make_schedule
 from .trajectory import trajectory_from_states
-from .train import masked
 
 
 class ZeroNet:

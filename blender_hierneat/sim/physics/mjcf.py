@@ -17,7 +17,7 @@ from typing import Optional
 
 import numpy as np
 
-from .rig import RigSpec
+from ..rig.spec import RigSpec
 
 SENSOR_NAMES = (
     "pelvis_quat", "pelvis_angvel", "pelvis_pos",

@@ -22,14 +22,14 @@ import time
 
 import numpy as np
 
-from .evaluate import EpisodeRunner
-from .layout import InputBuilder, make_layout, targets_from_outputs
-from .mjcf import compile_model
-from .neat_evolution import Evolution
-from .neat_genome import NeatSettings, make_neat_config
-from .neat_net import compile_networks
-from .rig import RigSpec
-from .tasks import default_task, make_schedule
+from ..physics.episodes import EpisodeRunner
+from ..physics.layout import InputBuilder, make_layout, targets_from_outputs
+from ..physics.mjcf import compile_model
+from ..neat.evolution import Evolution
+from ..neat.genome import NeatSettings, make_neat_config
+from ..neat.network import compile_networks
+from ..rig.spec import RigSpec
+from ..physics.tasks import default_task, make_schedule
 
 _WORKER = {}
 

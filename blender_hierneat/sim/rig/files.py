@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 DEFAULT_RIG = "humanoid16.json"
-_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def rig_dirs() -> list[str]:

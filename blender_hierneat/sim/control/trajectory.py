@@ -30,8 +30,8 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from .rig import RigError, RigSpec, atomic_write_text, load_json_file, strict_json_loads
-from .rig_build import quat_mul, quat_to_mat
+from ..rig.spec import RigError, RigSpec, atomic_write_text, load_json_file, strict_json_loads
+from ..rig.build import quat_mul, quat_to_mat
 
 TRAJECTORY_FORMAT = "hierneat-trajectory/1"
 MAX_TRAJECTORY_BYTES = 512 * 1024 * 1024

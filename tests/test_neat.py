@@ -1,4 +1,4 @@
-"""Tests of blender_hierneat.sim.neat_core (NEAT config, reproduction, JSON, compiled nets)."""
+"""Tests of blender_hierneat.sim.neat (NEAT config, reproduction, JSON, compiled nets)."""
 import copy
 import json
 import math
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from neat.reporting import ReporterSet
 
-from blender_hierneat.sim.neat_core import (
+from blender_hierneat.sim.neat import (
     ACTIVATIONS, OUTPUT_NODE_ATTRIBUTES, ControllerError, Evolution, FastGenome, HierGenome,
     HierReproduction, NeatSettings, compile_networks, dumps_strict, genome_from_dict,
     genome_to_dict, loads_strict, make_neat_config, pin_output_nodes, validate_seed)
@@ -335,8 +335,8 @@ def test_evolution_resume_is_exact():
 RESUME_SCRIPT = """
 import sys
 sys.path.insert(0, sys.argv[1])
-from tests.test_neat_core import _fitness, STATE_SETTINGS
-from blender_hierneat.sim.neat_core import Evolution, NeatSettings, make_neat_config
+from tests.test_neat import _fitness, STATE_SETTINGS
+from blender_hierneat.sim.neat import Evolution, NeatSettings, make_neat_config
 evo = Evolution.from_json(sys.stdin.read(), make_neat_config(8, 3, NeatSettings(**STATE_SETTINGS)))
 for _ in range(3):
     evo.run_generation(_fitness)

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from .mjcf import compile_model
-from .rig import RigSpec
+from ..physics.mjcf import compile_model
+from ..rig.spec import RigSpec
 
 
 def _initial_state(model, cm):

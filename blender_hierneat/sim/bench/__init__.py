@@ -1,0 +1,1 @@
+"""Benchmarks behind the CLI's bench and bench-raw commands."""

@@ -1,0 +1,1 @@
+"""Control: the controller file, playback, trajectories."""

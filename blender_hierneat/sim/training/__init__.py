@@ -1,0 +1,1 @@
+"""Training: the trainer, job events, the Ray backend, plots."""

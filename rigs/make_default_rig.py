@@ -21,7 +21,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from blender_hierneat.sim.rig.spec import Roles  # noqa: E402
+from blender_hierneat.sim.rig.spec import RIG_FILE_DIGITS, Roles  # noqa: E402
 from blender_hierneat.sim.rig.build import BoneInput, DofInput, bone_frame, build_rigspec  # noqa: E402
 
 FORWARD = (0.0, -1.0, 0.0)
@@ -143,7 +143,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "humanoid16.json"))
     args = ap.parse_args(argv)
     spec = make_default_rig()
-    spec.save(args.out)
+    spec.save(args.out, digits=RIG_FILE_DIGITS)
     print(f"wrote {args.out}: {len(spec.bodies)} bodies, {len(spec.dofs)} dofs, {spec.total_mass:.2f} kg")
     return 0
 

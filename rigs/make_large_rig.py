@@ -29,7 +29,7 @@ sys.path.insert(0, HERE)
 
 from make_default_rig import FORWARD, add_legs, ball, block, bone_adder, prism  # noqa: E402
 
-from blender_hierneat.sim.rig.spec import Roles  # noqa: E402
+from blender_hierneat.sim.rig.spec import RIG_FILE_DIGITS, Roles  # noqa: E402
 from blender_hierneat.sim.rig.build import BoneInput, DofInput, build_rigspec  # noqa: E402
 
 
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=os.path.join(HERE, "humanoid_large.json"))
     args = ap.parse_args(argv)
     spec = make_large_rig()
-    spec.save(args.out)
+    spec.save(args.out, digits=RIG_FILE_DIGITS)
     print(f"wrote {args.out}: {len(spec.bodies)} bodies, {len(spec.dofs)} dofs, {spec.total_mass:.2f} kg")
     return 0
 

@@ -40,11 +40,41 @@ def test_default_rig_is_the_papers_character():
     assert "dm_control" in spec.gains_source
 
 
-def test_default_rig_file_is_what_the_generator_makes(tmp_path):
+def _same_json(a, b, path="", tol=1e-9):
+    """Differences between two JSON values: structure exactly, numbers to ``tol``."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if a.keys() != b.keys():
+            return [f"{path}: keys {sorted(a.keys() ^ b.keys())}"]
+        return [d for k in a for d in _same_json(a[k], b[k], f"{path}.{k}", tol)]
+    if isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            return [f"{path}: length {len(a)} != {len(b)}"]
+        return [d for i, (x, y) in enumerate(zip(a, b)) for d in _same_json(x, y, f"{path}[{i}]", tol)]
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return [] if abs(a - b) <= tol else [f"{path}: {a!r} != {b!r}"]
+    return [] if a == b else [f"{path}: {a!r} != {b!r}"]
+
+
+@pytest.mark.parametrize("generator,committed", [("make_default_rig.py", "humanoid16.json"),
+                                                 ("make_large_rig.py", "humanoid_large.json")])
+def test_rig_file_is_what_its_generator_makes(tmp_path, generator, committed):
+    """Regenerating gives the committed file: exactly in structure, to 1e-9 in every number (the
+    generator rounds what it writes to 10 decimals, so the CPU's SIMD path does not show)."""
     out = tmp_path / "rig.json"
-    subprocess.run([sys.executable, os.path.join(ROOT, "rigs", "make_default_rig.py"), "--out", str(out)],
+    subprocess.run([sys.executable, os.path.join(ROOT, "rigs", generator), "--out", str(out)],
                    check=True, capture_output=True)
-    assert json.loads(out.read_text()) == json.loads(open(DEFAULT_RIG).read())
+    text = open(os.path.join(ROOT, "rigs", committed)).read()
+    diffs = _same_json(json.loads(out.read_text()), json.loads(text))
+    assert not diffs, diffs[:10]
+    assert "e-1" not in text.replace("e-10", ""), "committed rig file holds unrounded noise"
+
+
+def test_rounded_rig_json_has_no_noise_and_no_negative_zero():
+    spec = RigSpec.load(DEFAULT_RIG)
+    spec.bodies[1].pos = (-1.7397959106355114e-17, spec.bodies[1].pos[1], 0.1 + 0.2)
+    d = json.loads(spec.to_json(digits=10))
+    assert d["bodies"][1]["pos"][0] == 0.0 and str(d["bodies"][1]["pos"][0]) == "0.0"
+    assert d["bodies"][1]["pos"][2] == 0.3
 
 
 def test_round_trip(rig_dict):

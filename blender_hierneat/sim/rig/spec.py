@@ -23,6 +23,7 @@ import numpy as np
 
 RIG_FORMAT = "hierneat-rig/1"
 MAX_RIG_BYTES = 64 * 1024 * 1024
+RIG_FILE_DIGITS = 10           # decimals of a generated rig file: 0.1 nm, 1e-10 kg, 1e-10 rad
 ROLE_NAMES = (
     "pelvis",
     "head",
@@ -154,12 +155,16 @@ class RigSpec:
         d = asdict(self)
         return {"format": RIG_FORMAT, **d}
 
-    def to_json(self, indent: Optional[int] = None) -> str:
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+    def to_json(self, indent: Optional[int] = None, digits: Optional[int] = None) -> str:
+        """The JSON text; with ``digits``, every number rounded to that many decimals (see save)."""
+        d = self.to_dict()
+        return json.dumps(d if digits is None else rounded(d, digits), indent=indent, allow_nan=False)
 
-    def save(self, path: str) -> None:
-        """Write atomically (temp file + rename)."""
-        atomic_write_text(path, self.to_json(indent=1) + "\n")
+    def save(self, path: str, digits: Optional[int] = None) -> None:
+        """Write atomically (temp file + rename). ``digits`` rounds every number to that many
+        decimals: a committed rig file (``RIG_FILE_DIGITS``) must come out the same on every CPU,
+        and the last bits of a float computed with numpy depend on the CPU's SIMD path."""
+        atomic_write_text(path, self.to_json(indent=1, digits=digits) + "\n")
 
     def content_hash(self) -> str:
         """SHA-256 of the canonical JSON."""
@@ -190,6 +195,17 @@ class RigSpec:
 
 
 # ---------------------------------------------------------------------- helpers
+def rounded(obj: Any, digits: int) -> Any:
+    """``obj`` (JSON-like) with every float rounded to ``digits`` decimals and -0.0 made 0.0."""
+    if isinstance(obj, float):
+        return round(obj, digits) + 0.0
+    if isinstance(obj, dict):
+        return {k: rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [rounded(v, digits) for v in obj]
+    return obj
+
+
 def load_json_file(path: str, what: str, max_bytes: int, error: type, parse):
     """Read a user file of at most ``max_bytes`` and ``parse`` its text; every failure is an
     ``error`` whose message starts with the path (so nothing half-read is ever used)."""
@@ -271,6 +287,8 @@ def _unit(value: Any, n: int, what: str, body: Optional[str]) -> tuple:
     norm = float(np.linalg.norm(v))
     if norm < 1e-9:
         raise RigError(f"{_where(body)}{what} must not be zero")
+    if abs(norm - 1.0) < 1e-9:       # unit as written (a rounded file): keep it, so load -> save -> load is exact
+        return tuple(float(x) for x in v)
     return tuple(float(x) for x in v / norm)
 
 

@@ -192,6 +192,22 @@ def fmt_time(seconds) -> str:
     return f"{m // 60}:{m % 60:02d}:{s:02d}" if m >= 60 else f"{m}:{s:02d}"
 
 
+def progress_lines(st) -> list[str]:
+    """One line per generation event of the last poll, each from its own event: one poll can
+    hold the end of one module and the start of the next, and the job status (``st``) is the
+    state after all of them, so only the last line carries the overall progress and times."""
+    gens = [ev for ev in st.events if ev.get("type") == "generation"]
+    lines = []
+    for i, ev in enumerate(gens):
+        best, fmax = ev.get("best"), ev.get("fitness_max")
+        line = (f"training: {ev.get('module')} generation {int(ev.get('generation', 0)) + 1}/"
+                f"{ev.get('generations')} best {best:.2f}{f' of {fmax:.0f}' if fmax else ''}")
+        if i == len(gens) - 1:
+            line += f"  {st.progress * 100:3.0f}%  elapsed {fmt_time(st.elapsed)}, left ~{fmt_time(st.remaining)}"
+        lines.append(line)
+    return lines
+
+
 def train(pkg, args) -> str:
     """Start the worker through hierneat.train and follow it with poll_job; returns the controller path."""
     import bpy
@@ -215,12 +231,8 @@ def train(pkg, args) -> str:
     try:
         while True:
             st, outcome = training.check_active_job()
-            for ev in st.events:
-                if ev.get("type") == "generation":
-                    best, fmax = ev.get("best"), ev.get("fitness_max")
-                    print(f"training: {st.module} generation {ev.get('generation', 0) + 1}/{ev.get('generations')} "
-                          f"best {best:.2f}{f' of {fmax:.0f}' if fmax else ''}  {st.progress * 100:3.0f}%  "
-                          f"elapsed {fmt_time(st.elapsed)}, left ~{fmt_time(st.remaining)}", flush=True)
+            for line in progress_lines(st):
+                print(line, flush=True)
             if outcome is not None:
                 level, message = outcome
                 if "ERROR" in level:

@@ -79,3 +79,24 @@ def test_failures_give_one_clear_line_and_a_nonzero_exit(tmp_path, args, message
     assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
     errors = [x for x in run.stderr.splitlines() if x.startswith("headless: error:")]
     assert len(errors) == 1 and message in errors[0], run.stderr[-2000:]
+
+
+def test_progress_lines_name_each_events_own_module():
+    """One poll can hold posing's last generation, module_done and standing's first: each line
+    names its own module and numbers, and only the last carries the overall progress."""
+    import importlib.util
+    from types import SimpleNamespace
+
+    spec = importlib.util.spec_from_file_location("headless_under_test", HEADLESS)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    st = SimpleNamespace(module="standing", progress=1.0, elapsed=12.0, remaining=0.0, events=[
+        {"type": "generation", "module": "posing", "generation": 0, "generations": 1, "best": 3.5,
+         "fitness_max": 600},
+        {"type": "module_done", "module": "posing"},
+        {"type": "generation", "module": "standing", "generation": 0, "generations": 1, "best": 7.25,
+         "fitness_max": 800}])
+    lines = mod.progress_lines(st)
+    assert len(lines) == 2
+    assert lines[0].startswith("training: posing generation 1/1 best 3.50 of 600") and "%" not in lines[0]
+    assert lines[1].startswith("training: standing generation 1/1 best 7.25 of 800") and "100%" in lines[1]

@@ -10,9 +10,8 @@ extension tool (``addons_core/bl_pkg/cli/blender_ext.py`` under
 Steps: download the wheels named in ``blender_hierneat/blender_manifest.toml``
 with ``pip download --only-binary=:all: --platform ... --python-version 3.11
 --no-deps`` (into ``build/wheels``, reused when present; numpy is never
-bundled, Blender ships it); stage the package in a temporary folder with the rig
-data of ``rigs/*.json`` copied into ``blender_hierneat/rigs/`` (the generator
-scripts and the tests stay out); ``blender_ext build --split-platforms``;
+bundled, Blender ships it); stage the package in a temporary folder (its rig data
+``blender_hierneat/rigs/`` included; the generator scripts in ``rigs/`` and the tests stay out); ``blender_ext build --split-platforms``;
 ``blender_ext validate`` on every zip; and a check of each zip's contents.
 Exit code 0 only if every zip was built and validated.
 """
@@ -32,7 +31,7 @@ import zipfile
 
 ROOT = os.path.dirname(os.path.abspath(__file__))
 PACKAGE = os.path.join(ROOT, "blender_hierneat")
-RIGS = os.path.join(ROOT, "rigs")
+RIGS = os.path.join(PACKAGE, "rigs")
 MANIFEST = os.path.join(PACKAGE, "blender_manifest.toml")
 PYTHON_VERSION = "3.11"
 # Blender platform -> the pip platform tag its wheels are downloaded for.
@@ -104,15 +103,11 @@ def _toml_list(key: str, values: list[str]) -> str:
 
 
 def stage(platforms: list[str], wheels: list[str], cache: str, stage_root: str) -> str:
-    """Copy the package, its rig data and wheels into ``stage_root``; returns the package folder."""
+    """Copy the package (with its rig data) and wheels into ``stage_root``; returns the package folder."""
     dest = os.path.join(stage_root, "blender_hierneat")
-    shutil.copytree(PACKAGE, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "wheels", "rigs"))
-    rig_files = sorted(glob.glob(os.path.join(RIGS, "*.json")))
-    if not rig_files:
+    if not glob.glob(os.path.join(RIGS, "*.json")):
         raise BuildError(f"no rig data (*.json) in {RIGS}")
-    os.makedirs(os.path.join(dest, "rigs"))
-    for f in rig_files:
-        shutil.copy2(f, os.path.join(dest, "rigs"))
+    shutil.copytree(PACKAGE, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "wheels"))
     os.makedirs(os.path.join(dest, "wheels"))
     used = [w for w in wheels if any(wheel_fits(w, p) for p in platforms)]
     for w in used:

@@ -46,8 +46,8 @@ from blender_hierneat.sim.rig.spec import RigSpec  # noqa: E402
 from blender_hierneat.sim.physics.tasks import default_task, make_schedule  # noqa: E402
 from blender_hierneat.sim.training.trainer import Trainer, TrainSettings, local_fitness  # noqa: E402
 
-RIGS = {"humanoid16": os.path.join(ROOT, "rigs", "humanoid16.json"),
-        "humanoid_large": os.path.join(ROOT, "rigs", "humanoid_large.json")}
+RIGS = {"humanoid16": os.path.join(ROOT, "blender_hierneat", "rigs", "humanoid16.json"),
+        "humanoid_large": os.path.join(ROOT, "blender_hierneat", "rigs", "humanoid_large.json")}
 
 
 class _Captured(Exception):

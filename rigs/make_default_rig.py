@@ -1,6 +1,6 @@
-"""Regenerate rigs/humanoid16.json, the paper's 16-body, 15-joint humanoid.
+"""Regenerate blender_hierneat/rigs/humanoid16.json, the paper's 16-body, 15-joint humanoid.
 
-    python rigs/make_default_rig.py [--out rigs/humanoid16.json]
+    python rigs/make_default_rig.py [--out blender_hierneat/rigs/humanoid16.json]
 
 1.75 m, 70 kg, facing -Y (Blender's front view), left = +X, Z up, A-pose
 (arms 45 degrees down). Segment lengths and masses follow Winter's
@@ -140,7 +140,8 @@ def make_default_rig():
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "humanoid16.json"))
+    ap.add_argument("--out", default=os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                             "blender_hierneat", "rigs", "humanoid16.json"))
     args = ap.parse_args(argv)
     spec = make_default_rig()
     spec.save(args.out, digits=RIG_FILE_DIGITS)

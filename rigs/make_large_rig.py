@@ -1,6 +1,6 @@
-"""Regenerate rigs/humanoid_large.json: a 34-body humanoid for scaling studies.
+"""Regenerate blender_hierneat/rigs/humanoid_large.json: a 34-body humanoid for scaling studies.
 
-    python rigs/make_large_rig.py [--out rigs/humanoid_large.json]
+    python rigs/make_large_rig.py [--out blender_hierneat/rigs/humanoid_large.json]
 
 The default humanoid (rigs/make_default_rig.py) refined where production rigs
 have more bones: a spine of four segments (lumbar, lower and upper thorax,
@@ -11,7 +11,7 @@ A-pose, facing -Y, the same legs and feet as the default. Masses follow
 Winter's table (hand 0.6 % of body mass, split between palm and fingers).
 Fingers and wrists have explicit, low gains and armature so that these light
 bodies stay stable at dt = 0.005 under random targets (a test steps every rig
-in rigs/ for 2 s under random targets and requires zero MuJoCo warnings).
+in blender_hierneat/rigs/ for 2 s under random targets and requires zero MuJoCo warnings).
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def make_large_rig():
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=os.path.join(HERE, "humanoid_large.json"))
+    ap.add_argument("--out", default=os.path.join(HERE, "..", "blender_hierneat", "rigs", "humanoid_large.json"))
     args = ap.parse_args(argv)
     spec = make_large_rig()
     spec.save(args.out, digits=RIG_FILE_DIGITS)

@@ -1,4 +1,4 @@
-"""The shipped controller (rigs/humanoid16_controller.json) loads and still behaves.
+"""The shipped controller (blender_hierneat/rigs/humanoid16_controller.json) loads and still behaves.
 
 Regenerate it with the command in rigs/README.md; these figures are re-measured
 here from scratch (20 trials, seeds not used in training), never copied.

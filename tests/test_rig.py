@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from blender_hierneat.sim.rig.spec import RigError, RigSpec, colliders_from_vertices
-from conftest import DEFAULT_RIG, ROOT
+from conftest import DEFAULT_RIG, GENERATORS, RIGS, ROOT
 
 
 @pytest.fixture(scope="module")
@@ -61,9 +61,9 @@ def test_rig_file_is_what_its_generator_makes(tmp_path, generator, committed):
     """Regenerating gives the committed file: exactly in structure, to 1e-9 in every number (the
     generator rounds what it writes to 10 decimals, so the CPU's SIMD path does not show)."""
     out = tmp_path / "rig.json"
-    subprocess.run([sys.executable, os.path.join(ROOT, "rigs", generator), "--out", str(out)],
+    subprocess.run([sys.executable, os.path.join(GENERATORS, generator), "--out", str(out)],
                    check=True, capture_output=True)
-    text = open(os.path.join(ROOT, "rigs", committed)).read()
+    text = open(os.path.join(RIGS, committed)).read()
     diffs = _same_json(json.loads(out.read_text()), json.loads(text))
     assert not diffs, diffs[:10]
     assert "e-1" not in text.replace("e-10", ""), "committed rig file holds unrounded noise"

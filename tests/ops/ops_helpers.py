@@ -17,7 +17,7 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
-DEFAULT_RIG = os.path.join(ROOT, "rigs", "humanoid16.json")
+DEFAULT_RIG = os.path.join(ROOT, "blender_hierneat", "rigs", "humanoid16.json")
 BPY_REASON = "bpy is not importable here (install it: pip install bpy==5.0.1)"
 
 

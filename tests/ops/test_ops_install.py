@@ -65,7 +65,7 @@ def test_installed_zip_runs_as_bl_ext_user_default(zips, tmp_path):
     from blender_hierneat.sim.rig.spec import RigSpec
     import mujoco
 
-    ref = mujoco.MjModel.from_xml_string(build_mjcf(RigSpec.load(os.path.join(ROOT, "rigs", "humanoid16.json"))))
+    ref = mujoco.MjModel.from_xml_string(build_mjcf(RigSpec.load(os.path.join(ROOT, "blender_hierneat", "rigs", "humanoid16.json"))))
     assert result["nbody"] == ref.nbody                    # the same model as sim builds here
     assert result["panel"] is True
     # training from the installed extension: the worker runs the installed package with the bundled wheels

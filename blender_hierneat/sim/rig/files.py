@@ -1,26 +1,27 @@
-"""Where the default rigs live: ``<package>/rigs/`` in a built extension, ``<repo>/rigs/`` in a checkout."""
+"""Where the shipped rigs live: ``blender_hierneat/rigs/`` inside the package (a checkout, a pip
+install, the extension zip and a legacy add-on folder copy all have it). The generator scripts
+stay outside the package, in the checkout's ``rigs/``, and write into this folder."""
 
 from __future__ import annotations
 
 import os
 
 DEFAULT_RIG = "humanoid16.json"
-_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def rig_dirs() -> list[str]:
-    """The folders searched for rig files, in order (only those that exist)."""
-    candidates = [os.path.join(_PACKAGE_DIR, "rigs"), os.path.join(os.path.dirname(_PACKAGE_DIR), "rigs")]
-    return [d for d in candidates if os.path.isdir(d)]
+DEFAULT_CONTROLLER = "humanoid16_controller.json"
+RIGS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "rigs")
 
 
 def find_rig(name: str = DEFAULT_RIG) -> str:
-    """The path of a rig file by name (or a path that exists). Raises FileNotFoundError naming the folders."""
+    """The path of a shipped rig file by name (or a path that exists). Raises FileNotFoundError naming the folder."""
     if os.path.isfile(name):
         return os.path.abspath(name)
-    for d in rig_dirs():
-        path = os.path.join(d, name)
-        if os.path.isfile(path):
-            return path
-    searched = [os.path.join(_PACKAGE_DIR, "rigs"), os.path.join(os.path.dirname(_PACKAGE_DIR), "rigs")]
-    raise FileNotFoundError(f"rig {name!r} not found in {' or '.join(searched)}")
+    path = os.path.join(RIGS_DIR, name)
+    if os.path.isfile(path):
+        return path
+    raise FileNotFoundError(f"rig {name!r} not found in {RIGS_DIR}")
+
+
+def default_controller() -> str:
+    """The shipped trained controller of the default rig ("" if this install lacks it)."""
+    path = os.path.join(RIGS_DIR, DEFAULT_CONTROLLER)
+    return path if os.path.isfile(path) else ""

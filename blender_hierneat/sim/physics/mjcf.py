@@ -4,8 +4,9 @@ The model has a floor, a free root joint, one hinge per DoF (a ball joint is
 three orthogonal hinges), one ``position`` actuator per DoF (kp, kv,
 forcerange = +-torque limit, ctrlrange = the joint range), passive
 spring-dampers where the rig has them (toes), no collisions between parent and
-child, the sensors the controller reads, and a ``home`` keyframe with the rest
-pose standing on the floor.
+child nor between bodies whose colliders overlap or nearly touch at rest
+(:func:`rest_overlaps`, measured by MuJoCo on the home keyframe), the sensors the
+controller reads, and a ``home`` keyframe with the rest pose standing on the floor.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -76,38 +77,89 @@ def _sub(parent: ET.Element, tag: str, **attrs) -> ET.Element:
     return el
 
 
-def _lowest_point(spec: RigSpec, settings: SimSettings) -> float:
-    """Lowest z of any collider at the rest pose as the spec places the root."""
+def _collider_z_extent(spec: RigSpec, settings: SimSettings) -> tuple[float, float]:
+    """Lowest and highest z of any collider at the rest pose as the spec places the root."""
     import mujoco
 
     model = mujoco.MjModel.from_xml_string(_build(spec, settings, root_z_offset=0.0, with_meshes=False))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    lowest = math.inf
+    lowest, highest = math.inf, -math.inf
     for g in range(model.ngeom):
         if model.geom_bodyid[g] == 0:
             continue
         pos, mat, size = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), model.geom_size[g]
         if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
             corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * size
-            z = (pos + corners @ mat.T)[:, 2].min()
+            z = (pos + corners @ mat.T)[:, 2]
+            lo, hi = z.min(), z.max()
         elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
             ends = np.array([[0, 0, -size[1]], [0, 0, size[1]]])
-            z = (pos + ends @ mat.T)[:, 2].min() - size[0]
+            z = (pos + ends @ mat.T)[:, 2]
+            lo, hi = z.min() - size[0], z.max() + size[0]
         else:
             continue
-        lowest = min(lowest, float(z))
-    return lowest
+        lowest, highest = min(lowest, float(lo)), max(highest, float(hi))
+    return lowest, highest
+
+
+# Two bodies (not parent and child) whose colliders are closer than this at rest, per metre of
+# the character's height, never collide: 5 mm at 1.75 m. A gap that small is a modelling
+# artefact (bounding-box capsules of neighbouring mesh parts), and a contact active at t = 0
+# pushes the bodies apart against the PD targets (thighs, clavicle vs spine: the rig falls).
+REST_GAP_PER_METRE = 0.005 / 1.75
+
+
+@dataclass(frozen=True)
+class RestOverlap:
+    """A pair of bodies whose colliders overlap (distance < 0) or nearly touch at rest (m)."""
+
+    body1: str
+    body2: str
+    distance: float
+
+
+def rest_overlaps(spec: RigSpec, settings: Optional[SimSettings] = None) -> list[RestOverlap]:
+    """Every pair of bodies, other than parent and child, whose colliders are closer than
+    ``REST_GAP_PER_METRE`` x the character's height in the home keyframe, measured by MuJoCo
+    (``mj_geomDistance`` on the compiled rest pose). Pairs in body order; these are the pairs
+    :func:`build_mjcf` excludes from collision."""
+    import mujoco
+
+    settings = settings or SimSettings()
+    lowest, highest = _collider_z_extent(spec, settings)
+    gap = REST_GAP_PER_METRE * (highest - lowest)
+    model = mujoco.MjModel.from_xml_string(_build(spec, settings, root_z_offset=-lowest, with_meshes=False))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    excluded = {(int(sig) >> 16, int(sig) & 0xFFFF) for sig in model.exclude_signature}
+    geoms = [g for g in range(model.ngeom)
+             if model.geom_bodyid[g] > 0 and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    closest: dict[tuple[int, int], float] = {}
+    for i, g1 in enumerate(geoms):
+        for g2 in geoms[i + 1:]:
+            b1, b2 = sorted((int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])))
+            if b1 == b2 or (b1, b2) in excluded:
+                continue
+            dist = float(mujoco.mj_geomDistance(model, data, g1, g2, gap, None))
+            if dist < gap:
+                closest[(b1, b2)] = min(dist, closest.get((b1, b2), math.inf))
+    return [RestOverlap(model.body(b1).name, model.body(b2).name, round(dist, 6))
+            for (b1, b2), dist in sorted(closest.items())]
 
 
 def build_mjcf(spec: RigSpec, settings: Optional[SimSettings] = None, *, with_meshes: bool = True) -> str:
     """The MJCF XML text for a rig, its rest pose standing on the floor."""
     settings = settings or SimSettings()
-    offset = -_lowest_point(spec, settings)
-    return _build(spec, settings, root_z_offset=offset, with_meshes=with_meshes)
+    offset = -_collider_z_extent(spec, settings)[0]
+    overlaps = rest_overlaps(spec, settings)
+    return _build(spec, settings, root_z_offset=offset, with_meshes=with_meshes,
+                  exclude=[(o.body1, o.body2) for o in overlaps])
 
 
-def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_meshes: bool) -> str:
+def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_meshes: bool,
+           exclude: Sequence[tuple[str, str]] = ()) -> str:
     roles = spec.roles
     root = ET.Element("mujoco", model=spec.name)
     _sub(root, "compiler", angle="radian", autolimits="true", inertiagrouprange="3 3")
@@ -169,6 +221,8 @@ def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_m
     for b in spec.bodies:
         if b.parent is not None:
             _sub(contact, "exclude", body1=b.parent, body2=b.name)
+    for body1, body2 in exclude:  # named, so the model lists what rest_overlaps() found
+        _sub(contact, "exclude", name=f"rest_overlap:{body1}:{body2}", body1=body1, body2=body2)
 
     act = _sub(root, "actuator")
     for _, d in spec.dofs:

@@ -1,0 +1,103 @@
+"""Test characters built in plain Python (no bpy) from the rig generators' bones.
+
+- ``scaled(height)``: the default humanoid's bones (rigs/make_default_rig.py) scaled to a
+  height, masses and gains left to build_rigspec (as for a user's rig), total mass scaled
+  with height cubed (70 kg at 1.75 m);
+- ``large_as_user_rig()``: rigs/make_large_rig.py's bones (four-segment spine, clavicles,
+  fingers) with masses and gains left to build_rigspec;
+- ``overlapping()``: the default humanoid with its thighs moved together until they overlap
+  by 2 cm and its arms against the chest, masses and gains left to build_rigspec.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import sys
+
+import numpy as np
+
+from conftest import RIGS
+
+if RIGS not in sys.path:
+    sys.path.insert(0, RIGS)
+
+from make_default_rig import default_bones, make_default_rig  # noqa: E402
+from make_large_rig import large_bones, make_large_rig  # noqa: E402
+
+from blender_hierneat.sim.rig.build import build_rigspec  # noqa: E402
+
+DEFAULT_HEIGHT = 1.75
+
+
+def _as_user_rig(bones):
+    """Forget what the generators give explicitly (masses, gains, armature): a user's rig."""
+    bones = copy.deepcopy(bones)
+    for b in bones:
+        b.mass = None
+        for d in b.dofs:
+            d.kp = None
+            d.armature = None
+    return bones
+
+
+def _build(bones, like, name, total_mass, **options):
+    return build_rigspec(bones, like.roles, name=name, total_mass=total_mass, hand_site=like.hand_site,
+                         notes=f"test variant {name}", **options)
+
+
+def scaled(height: float, **options):
+    """The default humanoid scaled to ``height`` (m), as a user's rig."""
+    k = height / DEFAULT_HEIGHT
+    bones = _as_user_rig(default_bones())
+    for b in bones:
+        b.pos = tuple(k * np.asarray(b.pos, float))
+        b.length *= k
+        b.vertices = k * np.asarray(b.vertices, float)
+    like = make_default_rig()
+    return _build(bones, like, f"humanoid16_{round(height * 100)}cm", 70.0 * k ** 3, **options)
+
+
+def large_as_user_rig(**options):
+    return _build(_as_user_rig(large_bones()), make_large_rig(), "humanoid_large_user", 70.0, **options)
+
+
+def _rotate_about(b, centre, rot):
+    """Rotate a BoneInput rigidly about a world point."""
+    centre = np.asarray(centre, float)
+    b.pos = tuple(centre + rot @ (np.asarray(b.pos, float) - centre))
+    b.rot = rot @ np.asarray(b.rot, float)
+    b.vertices = centre + (np.asarray(b.vertices, float) - centre) @ rot.T
+
+
+def overlapping(**options):
+    """Thighs 2 cm into each other (hips 5 cm from the centre, thigh radius 7 cm) and arms
+    hanging straight down against the abdomen and into the pelvis, at rest."""
+    bones = _as_user_rig(default_bones())
+    by = {b.name: b for b in bones}
+    for side, sx in (("l", 1.0), ("r", -1.0)):
+        shift = np.array([-0.04 * sx, 0.0, 0.0])
+        for part in ("thigh", "shin", "foot", "toes"):
+            b = by[f"{part}_{side}"]
+            b.pos = tuple(np.asarray(b.pos) + shift)
+            b.vertices = np.asarray(b.vertices) + shift
+        a = np.radians(45.0) * sx           # A-pose (45 degrees out) -> arms straight down
+        down = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+        shoulder = by[f"upper_arm_{side}"].pos
+        for part in ("upper_arm", "forearm"):
+            _rotate_about(by[f"{part}_{side}"], shoulder, down)
+    return _build(bones, make_default_rig(), "humanoid16_overlapping", 70.0, **options)
+
+
+def all_variants():
+    """name -> RigSpec of every test character (the committed rigs too)."""
+    from blender_hierneat.sim.rig.spec import RigSpec
+
+    return {
+        "humanoid16": RigSpec.load(os.path.join(RIGS, "humanoid16.json")),
+        "humanoid_large": RigSpec.load(os.path.join(RIGS, "humanoid_large.json")),
+        "scaled_150cm": scaled(1.5),
+        "scaled_210cm": scaled(2.1),
+        "large_as_user_rig": large_as_user_rig(),
+        "overlapping": overlapping(),
+    }

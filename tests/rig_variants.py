@@ -17,10 +17,10 @@ import sys
 
 import numpy as np
 
-from conftest import RIGS
+from conftest import GENERATORS, RIGS
 
-if RIGS not in sys.path:
-    sys.path.insert(0, RIGS)
+if GENERATORS not in sys.path:
+    sys.path.insert(0, GENERATORS)
 
 from make_default_rig import default_bones, make_default_rig  # noqa: E402
 from make_large_rig import large_bones, make_large_rig  # noqa: E402

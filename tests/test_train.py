@@ -27,6 +27,7 @@ def spec():
 def tiny(modules=("posing", "standing"), gens=2, **kw):
     tasks = {"standing": {**__import__("blender_hierneat.sim.physics.tasks", fromlist=["x"]).default_task("standing").to_dict(),
                           "seconds": 2.0}}
+    kw.setdefault("validation_trials", 3)
     return TrainSettings(modules=list(modules), population=12, generations={m: gens for m in modules},
                          final_candidates=2, final_episodes=2, tasks=tasks, **kw)
 
@@ -87,6 +88,54 @@ def test_resume_continues_exactly(spec, trained, tmp_path):
         trainer.run()
     resumed = Trainer.resume(spec, str(tmp_path), workers=2)
     assert resumed.stage_index == 1 and resumed.evolution.generation == 1
+    assert resumed.run().to_json() == straight.to_json()
+
+
+@pytest.fixture(scope="module")
+def stopped_early(spec, tmp_path_factory):
+    """Posing's target loosened so that it is met at the first check (generation 2 of a cap of 6)."""
+    d = tmp_path_factory.mktemp("early")
+    settings = tiny(gens=6, check_every=2, targets={"posing_rms_rad": 0.5})
+    settings.generations["standing"] = 1
+    t = Trainer(spec, settings, workers=1, events=EventLog(str(d / "events.jsonl"), progress=False))
+    return settings, t.run(), d
+
+
+def test_a_module_stops_when_it_meets_its_target(stopped_early):
+    settings, ctl, d = stopped_early
+    posing = ctl.modules[0]
+    assert len(posing.history) == 2 < settings.generations["posing"]
+    check = posing.history[-1]["target_check"]
+    assert check["met"] and check["figures"]["posing_rms_rad"] <= 0.5
+    events, _ = read_events(str(d / "events.jsonl"))
+    done = [e for e in events if e["type"] == "module_done"]
+    assert done[0]["module"] == "posing" and done[0]["target_met"] and done[0]["generations_run"] == 2
+    # standing ran its whole (1-generation) cap and says whether it met its target
+    assert done[1]["generations_run"] == 1 and isinstance(done[1]["target_met"], bool)
+    from blender_hierneat.sim.training.events import target_line
+
+    assert target_line(done[0]).startswith("posing: target met at generation 2 (posing_rms_rad ")
+
+
+def test_an_early_stop_is_the_same_with_2_workers_and_resumed(spec, stopped_early, tmp_path):
+    settings, straight, _ = stopped_early
+    assert Trainer(spec, TrainSettings.from_dict(settings.to_dict()), workers=2).run().to_json() == straight.to_json()
+
+    class StopAfter(EventLog):
+        def emit(self, type_, **f):
+            ev = super().emit(type_, **f)
+            if type_ == "generation" and f["module"] == "posing" and f["generation"] == 1:
+                trainer.cancel_requested.set()     # cancelled just before the check that stops posing
+            return ev
+
+    from blender_hierneat.sim.training.trainer import Cancelled
+
+    trainer = Trainer(spec, TrainSettings.from_dict(settings.to_dict()), workers=1,
+                      events=StopAfter(progress=False), checkpoint_dir=str(tmp_path))
+    with pytest.raises(Cancelled):
+        trainer.run()
+    resumed = Trainer.resume(spec, str(tmp_path), workers=2)
+    assert resumed.stage_index == 0 and resumed.evolution.generation == 2
     assert resumed.run().to_json() == straight.to_json()
 
 

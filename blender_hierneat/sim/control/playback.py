@@ -38,6 +38,74 @@ def controller_network(ctl: Controller, enabled: Optional[Sequence[str]] = None,
                             module_enabled=flags)
 
 
+# The behaviour targets of each module (issue 11): what "trained" means, checked on episodes
+# whose seeds no selection used. Training stops a module when its target is met.
+DEFAULT_TARGETS = {
+    "posing_rms_rad": 0.05,       # posing: RMS over J at the end of a posing episode (median), at most
+    "standing_survival": 0.90,    # standing: fraction of pushed episodes without a fall, at least (and above PD alone)
+    "reach_error_m": 0.05,        # reaching: median hand-target distance at the end of reach phases, at most
+    "reach_falls": 0,             # reaching: trials that fell, at most
+}
+
+
+def posing_figures(runner: EpisodeRunner, net, task, seeds: Sequence[int]) -> dict:
+    """posing_rms_rad: median over ``seeds`` of the RMS over the task's DoFs at the end of an episode."""
+    hz = runner.control_hz
+    res = runner.run(net, len(seeds), task, [make_schedule(task, hz, s) for s in seeds], terminate=False)
+    return {"posing_rms_rad": round(float(np.median(res.pose_rms_end)), 5)}
+
+
+def standing_figures(runner: EpisodeRunner, net, task, seeds: Sequence[int], *, seconds: float = 10.0,
+                     pd_baseline: bool = True) -> dict:
+    """standing_survival: fraction of ``seconds``-long episodes with the task's pushes (at least the
+    default ones) without a fall; with ``pd_baseline``, the same episodes with the rest pose held by PD alone."""
+    if task.pushes is None:
+        task = replace(task, pushes=PushSettings())
+    sched = [make_schedule(task, runner.control_hz, s, seconds=seconds) for s in seeds]
+    res = runner.run(net, len(seeds), task, sched)
+    out = {"standing_survival": round(float(np.mean(res.failure == 0)), 4),
+           "standing_failures": {FAIL_NAMES[int(k)]: int(np.sum(res.failure == k))
+                                 for k in np.unique(res.failure) if k}}
+    if pd_baseline:
+        res0 = runner.run(ZeroNet(runner.layout.n_outputs), len(seeds), task, sched)
+        out["pd_only_standing_survival"] = round(float(np.mean(res0.failure == 0)), 4)
+    return out
+
+
+def reaching_figures(runner: EpisodeRunner, net, task, seeds: Sequence[int], *, cycles: int = 3) -> dict:
+    """reach_error_m: median hand-target distance at the end of the reach phases over ``cycles``
+    reach-and-return cycles per seed; reach_falls: episodes that failed; falls: of which by falling."""
+    r = task.reach or ReachSettings()
+    seconds = r.first_phase_seconds + cycles * (r.reach_seconds + r.return_seconds)
+    task = replace(task, reach=r)
+    sched = [make_schedule(task, runner.control_hz, s, seconds=seconds) for s in seeds]
+    res = runner.run(net, len(seeds), task, sched)
+    ends = [e for per in res.reach_end_errors for e in per]
+    return {"reach_error_m": round(float(np.median(ends)), 4) if ends else None,
+            "reach_cycles_completed": int(len(ends)),
+            "reach_falls": int(np.sum(res.failure != 0)),
+            "falls": int(np.sum(res.failure == FAIL_FELL))}
+
+
+def target_met(task_name: str, figures: dict, targets: Optional[dict] = None) -> bool:
+    """Whether ``figures`` meet the behaviour target of a module with task ``task_name``.
+
+    posing: posing_rms_rad <= target. standing: standing_survival >= target and above PD alone.
+    reaching: reach_error_m <= target and reach_falls <= target, and (if measured) the whole
+    hierarchy still stands (standing_survival >= target): reaching must not undo standing."""
+    t = {**DEFAULT_TARGETS, **(targets or {})}
+    if task_name == "posing":
+        return figures["posing_rms_rad"] <= t["posing_rms_rad"]
+    if task_name == "standing":
+        return (figures["standing_survival"] >= t["standing_survival"]
+                and figures["standing_survival"] > figures.get("pd_only_standing_survival", -1.0))
+    if task_name == "reaching":
+        err = figures["reach_error_m"]
+        stands = figures.get("standing_survival", 1.0) >= t["standing_survival"]
+        return err is not None and err <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"] and stands
+    raise ValueError(f"no behaviour target for task {task_name!r}")
+
+
 def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = None, trials: int = 20,
                         seed: int = 12345, standing_seconds: float = 10.0, reach_cycles: int = 3,
                         workers: int = 0, include_pd_baseline: bool = True) -> dict:
@@ -51,7 +119,6 @@ def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = N
     """
     cm = ctl.compiled_model()
     runner = EpisodeRunner(cm, ctl.layout, nthread=workers)
-    hz = ctl.sim.control_hz
     net = controller_network(ctl, enabled, copies=trials)
     out: dict = {"trials": trials, "seed": seed, "modules": list(enabled) if enabled is not None else ctl.module_names()}
     seeds = [seed + 1000 * i for i in range(trials)]
@@ -62,33 +129,10 @@ def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = N
                 return m.task
         return default_task(name)
 
-    posing = task_of("posing")
-    res = runner.run(net, trials, posing, [make_schedule(posing, hz, s) for s in seeds], terminate=False)
-    out["posing_rms_rad"] = round(float(np.median(res.pose_rms_end)), 5)
-
-    standing = task_of("standing")
-    if standing.pushes is None:
-        standing = replace(standing, pushes=PushSettings())
-    sched = [make_schedule(standing, hz, s + 1, seconds=standing_seconds) for s in seeds]
-    res = runner.run(net, trials, standing, sched)
-    out["standing_survival"] = round(float(np.mean(res.failure == 0)), 4)
-    out["standing_failures"] = {FAIL_NAMES[int(k)]: int(np.sum(res.failure == k)) for k in np.unique(res.failure) if k}
-    if include_pd_baseline:
-        zero = ZeroNet(ctl.layout.n_outputs)
-        res0 = runner.run(zero, trials, standing, sched)
-        out["pd_only_standing_survival"] = round(float(np.mean(res0.failure == 0)), 4)
-
-    reaching = task_of("reaching")
-    r = reaching.reach or ReachSettings()
-    seconds = r.first_phase_seconds + reach_cycles * (r.reach_seconds + r.return_seconds)
-    reaching = replace(reaching, reach=r)
-    sched = [make_schedule(reaching, hz, s + 2, seconds=seconds) for s in seeds]
-    res = runner.run(net, trials, reaching, sched)
-    ends = [e for per in res.reach_end_errors for e in per]
-    out["reach_error_m"] = round(float(np.median(ends)), 4) if ends else None
-    out["reach_cycles_completed"] = int(len(ends))
-    out["reach_falls"] = int(np.sum(res.failure != 0))
-    out["falls"] = int(np.sum(res.failure == FAIL_FELL))
+    out.update(posing_figures(runner, net, task_of("posing"), seeds))
+    out.update(standing_figures(runner, net, task_of("standing"), [s + 1 for s in seeds],
+                                seconds=standing_seconds, pd_baseline=include_pd_baseline))
+    out.update(reaching_figures(runner, net, task_of("reaching"), [s + 2 for s in seeds], cycles=reach_cycles))
     return out
 
 

@@ -1,8 +1,10 @@
 """Job events: one JSON object a line, the one stream the panel, the CLI progress bar and the plots read.
 
 Types: start, generation (module, generation, best, mean, species, evaluations,
-seconds, elapsed), checkpoint (path), module_done (module, best), done
-(controller), error (message), cancelled.
+seconds, elapsed), target_check (module, generation, met, figures, target,
+generations_run), checkpoint (path), module_done (module, best, generations_run and,
+when targets are checked, target_met, target, figures), done (controller), error
+(message), cancelled.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ import sys
 import time
 from typing import IO, Iterator, Optional
 
-EVENT_TYPES = ("start", "generation", "checkpoint", "module_done", "done", "error", "cancelled", "evaluate")
+EVENT_TYPES = ("start", "generation", "target_check", "checkpoint", "module_done", "done", "error", "cancelled",
+               "evaluate")
 
 
 class EventLog:
@@ -53,6 +56,9 @@ class EventLog:
         elif ev["type"] in ("module_done", "done", "error", "cancelled", "checkpoint") and self.progress:
             self.stream.write("\n" if ev["type"] == "module_done" else "")
             self.stream.flush()
+        if ev["type"] == "module_done" and "target_met" in ev:
+            self.stream.write(target_line(ev) + "\n")
+            self.stream.flush()
         if ev["type"] == "error":
             self.stream.write(f"error: {ev.get('message')}\n")
             self.stream.flush()
@@ -61,6 +67,20 @@ class EventLog:
         if self.fh:
             self.fh.close()
             self.fh = None
+
+
+def target_line(ev: dict) -> str:
+    """One line for a module_done event: "standing: target met at generation 17 (standing_survival 0.95 >= 0.9)"."""
+    figs, target = ev.get("figures") or {}, ev.get("target") or {}
+    parts = []
+    for k, v in target.items():
+        op = ">=" if k == "standing_survival" else "<="
+        parts.append(f"{k} {figs.get(k)} {op} {v}")
+    if "standing_survival" in target and "pd_only_standing_survival" in figs:
+        parts.append(f"PD alone {figs['pd_only_standing_survival']}")
+    verdict = "target met at generation" if ev.get("target_met") else "target NOT met in"
+    n = ev.get("generations_run")
+    return f"{ev['module']}: {verdict} {n}{'' if ev.get('target_met') else ' generations'} ({', '.join(parts)})"
 
 
 def read_events(path: str, offset: int = 0) -> tuple[list[dict], int]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 import os
 import signal
 import sys
@@ -28,6 +29,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..control.controller import Controller, Module, masked, mjcf_hash, task_inputs
+from ..control.playback import (DEFAULT_TARGETS, ZeroNet, posing_figures, reaching_figures, standing_figures,
+                               target_met)
 from ..physics.episodes import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
 from .events import EventLog
 from ..physics.layout import make_layout
@@ -77,6 +80,13 @@ class TrainSettings:
     neat: dict = field(default_factory=lambda: dict(TRAINING_NEAT))   # NeatSettings overrides
     module_neat: dict = field(default_factory=lambda: {k: dict(v) for k, v in MODULE_NEAT.items()})  # per module
     tasks: dict = field(default_factory=dict)       # task name -> TaskSettings dict (overrides defaults)
+    # Stop at the behaviour targets: every `check_every` generations (and at the budget, which is
+    # then a cap) the module's choice (as at the end of a module) is measured on `validation_trials`
+    # episodes whose seeds no selection uses; the module stops as soon as it meets its target.
+    stop_at_targets: bool = True
+    check_every: int = 5
+    validation_trials: int = 20
+    targets: dict = field(default_factory=dict)     # overrides of playback.DEFAULT_TARGETS
 
     def validate(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not (0 <= self.seed <= MAX_SEED):
@@ -96,6 +106,18 @@ class TrainSettings:
                 raise ValueError(f"generations for {m} must be an integer >= 1, got {g!r}")
         if self.episodes < 1 or self.final_episodes < 1 or self.final_candidates < 1:
             raise ValueError("episodes, final_episodes and final_candidates must be >= 1")
+        for name in ("check_every", "validation_trials"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if not isinstance(self.stop_at_targets, bool):
+            raise ValueError(f"stop_at_targets must be true or false, got {self.stop_at_targets!r}")
+        unknown = sorted(set(self.targets) - set(DEFAULT_TARGETS))
+        if unknown:
+            raise ValueError(f"unknown target(s): {', '.join(unknown)}; targets are {', '.join(DEFAULT_TARGETS)}")
+        for k, v in self.targets.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"target {k} must be a number >= 0, got {v!r}")
 
     def task(self, name: str) -> TaskSettings:
         if name in self.tasks:
@@ -193,6 +215,7 @@ class Trainer:
         self.evolution: Optional[Evolution] = None
         self.history: list[dict] = []
         self.final_pool: list = []          # the last evaluated generation's best genomes
+        self._pd_cache: dict = {}           # PD-alone survival on validation episodes
         self.input_index = {name: -(i + 1) for i, name in enumerate(self.layout.inputs)}
 
     # ------------------------------------------------------------ networks
@@ -249,11 +272,22 @@ class Trainer:
                     add_seed_connections(self.evolution,
                                          seed_pairs(self.spec, self.layout, task, task_inputs(self.layout, task.name)))
             fit = self._fitness_function(stage, task)
-            while self.evolution.generation < generations:
+            while True:
                 if self.cancel_requested.is_set():
                     raise Cancelled()
-                t0 = time.monotonic()
                 gen = self.evolution.generation
+                at_cap = gen >= generations
+                # checked before the next generation runs, from state a checkpoint holds, so a
+                # resumed run makes the same checks (and stops at the same generation)
+                if at_cap or (s.stop_at_targets and gen > 0 and gen % s.check_every == 0):
+                    best = self.choose_final(stage, task)
+                    check = self.check_target(stage, best) if s.stop_at_targets else None
+                    if check is not None:
+                        best.history[-1] = {**best.history[-1], "target_check": check}
+                        self.events.emit("target_check", module=stage, generation=gen, **check)
+                    if at_cap or check["met"]:
+                        break
+                t0 = time.monotonic()
                 stats = self.evolution.run_generation(fit)
                 row = {"module": stage, "generation": gen, "best": round(stats["best_fitness"], 6),
                        "mean": round(stats["mean_fitness"], 6), "species": stats["species"],
@@ -264,16 +298,52 @@ class Trainer:
                                  evaluations=s.population * s.episodes,
                                  seconds=round(time.monotonic() - t0, 3), **row)
                 self.save_checkpoint()
-            best = self.choose_final(stage, task)
             self.frozen.append(best)
-            self.events.emit("module_done", module=stage, best=best.history[-1]["best"] if best.history else None,
-                             validation=best.history and best.history[-1].get("validation"))
+            done = {"module": stage, "best": best.history[-1]["best"] if best.history else None,
+                    "validation": best.history and best.history[-1].get("validation"), "generations_run": gen}
+            if check is not None:
+                done.update(target_met=check["met"], target=check["target"], figures=check["figures"])
+            self.events.emit("module_done", **done)
             self.stage_index += 1
             self.evolution = None
             self.history = []
             self.final_pool = []
             self.save_checkpoint()
         return self.controller()
+
+    def check_target(self, stage: str, module: Module) -> dict:
+        """Measure a module's choice against its behaviour target on ``validation_trials`` episodes
+        whose seeds no selection uses (with the frozen modules on). Returns {met, figures, target}."""
+        s = self.settings
+        task = module.task
+        n = s.validation_trials
+        seeds = [derive_seed(s.seed, stage, "validate", i) for i in range(n)]
+        net = self.network(self.frozen, extra=([module.genome] * n, task.name))
+        targets = {**DEFAULT_TARGETS, **s.targets}
+        if task.name == "posing":
+            figures = posing_figures(self.runner, net, task, seeds)
+            target = {"posing_rms_rad": targets["posing_rms_rad"]}
+        else:
+            # standing, and reaching (which must not undo standing): pushed episodes vs PD alone
+            stand_task = task if task.name == "standing" else next(
+                (m.task for m in self.frozen if m.task.name == "standing"), s.task("standing"))
+            stand_seeds = [derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
+            figures = standing_figures(self.runner, net, stand_task, stand_seeds, pd_baseline=False)
+            figures["pd_only_standing_survival"] = self._pd_only_survival(stand_task, stand_seeds)
+            target = {"standing_survival": targets["standing_survival"]}
+            if task.name == "reaching":
+                figures.update(reaching_figures(self.runner, net, task, seeds))
+                target.update(reach_error_m=targets["reach_error_m"], reach_falls=targets["reach_falls"])
+        return {"met": bool(target_met(task.name, figures, targets)), "figures": figures, "target": target,
+                "generations_run": self.evolution.generation}
+
+    def _pd_only_survival(self, task: TaskSettings, seeds: Sequence[int]) -> float:
+        key = (json.dumps(task.to_dict(), sort_keys=True, default=str), tuple(seeds))
+        if key not in self._pd_cache:   # the same episodes at every check: measured once
+            zero = ZeroNet(self.layout.n_outputs)
+            self._pd_cache[key] = standing_figures(self.runner, zero, task, seeds,
+                                                   pd_baseline=False)["standing_survival"]
+        return self._pd_cache[key]
 
     def choose_final(self, stage: str, task: TaskSettings) -> Module:
         """Re-evaluate the top genomes of the last generation on held-out episodes; keep the best."""

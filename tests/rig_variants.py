@@ -6,7 +6,8 @@
 - ``large_as_user_rig()``: rigs/make_large_rig.py's bones (four-segment spine, clavicles,
   fingers) with masses and gains left to build_rigspec;
 - ``overlapping()``: the default humanoid with its thighs moved together until they overlap
-  by 2 cm and its arms against the chest, masses and gains left to build_rigspec.
+  by 2 cm and its arms hanging into the pelvis, masses and gains left to build_rigspec;
+- ``bad_feet()``: heels weighted to the shins, the foot's underside above the toes'.
 """
 
 from __future__ import annotations
@@ -89,6 +90,28 @@ def overlapping(**options):
     return _build(bones, make_default_rig(), "humanoid16_overlapping", 70.0, **options)
 
 
+def bad_feet_bones():
+    """Feet as automatic weights often leave them: the heel (behind the ankle) weighted to the
+    shin, and the rest of the foot's underside 2 cm above the toes' (a foot box that alone would
+    stand on its toe box)."""
+    bones = _as_user_rig(default_bones())
+    by = {b.name: b for b in bones}
+    for side in ("l", "r"):
+        foot, shin = by[f"foot_{side}"], by[f"shin_{side}"]
+        v = np.asarray(foot.vertices, float)
+        local_y = (v - np.asarray(foot.pos)) @ np.asarray(foot.rot)[:, 1]
+        heel = local_y < -1e-9
+        shin.vertices = np.vstack([shin.vertices, v[heel]])
+        v = v[~heel].copy()
+        v[:, 2] = np.maximum(v[:, 2], 0.02)
+        foot.vertices, foot.faces = v, None
+    return bones
+
+
+def bad_feet(**options):
+    return _build(bad_feet_bones(), make_default_rig(), "humanoid16_bad_feet", 70.0, **options)
+
+
 def all_variants():
     """name -> RigSpec of every test character (the committed rigs too)."""
     from blender_hierneat.sim.rig.spec import RigSpec
@@ -100,4 +123,5 @@ def all_variants():
         "scaled_210cm": scaled(2.1),
         "large_as_user_rig": large_as_user_rig(),
         "overlapping": overlapping(),
+        "bad_feet": bad_feet(),
     }

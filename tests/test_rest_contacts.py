@@ -9,7 +9,8 @@ import pytest
 import rig_variants
 from blender_hierneat.sim.physics.mjcf import SimSettings, _build, build_mjcf, compile_model, rest_overlaps
 
-VARIANTS = ("humanoid16", "humanoid_large", "scaled_150cm", "scaled_210cm", "large_as_user_rig", "overlapping")
+VARIANTS = ("humanoid16", "humanoid_large", "scaled_150cm", "scaled_210cm", "large_as_user_rig", "overlapping",
+            "bad_feet")
 
 
 @functools.lru_cache(maxsize=None)

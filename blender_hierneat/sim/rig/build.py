@@ -7,7 +7,8 @@ and :func:`build_rigspec` turns them into a validated :class:`RigSpec`:
 frames relative to the parent, mesh and collider in the bone frame
 (colliders from the axis-aligned bounding box of the bone's vertices in the
 bone frame: boxes for feet and toes, capsules elsewhere), masses shared out by
-collider volume unless given.
+collider volume unless given. Feet and toes stand on one flat sole per foot,
+level at rest, from the heel to the toe tip (:func:`_soles`).
 """
 
 from __future__ import annotations
@@ -114,6 +115,8 @@ class BoneInput:
     dofs: list[DofInput] = field(default_factory=list)
     mass: Optional[float] = None
     kind: str = "generic"                     # a key of GAIN_TABLE
+    # Feet only: world points the sole must reach (e.g. a heel marker bone merged into the foot).
+    sole_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
 
 # Position-actuator gains (Nm/rad) per kind of joint. Source: dm_control's CMU
@@ -149,10 +152,8 @@ def _relative(parent_pos, parent_rot, pos, rot):
     return local_pos, local_rot
 
 
-def _level_box(verts_world: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> Collider:
-    """Foot and toe boxes: the bounding box in a level frame (world Z up, Y along
-    the bone's heading), so the sole is flat on the floor whatever the bone's
-    tilt; returned in the bone frame."""
+def _level_frame(rot: np.ndarray) -> np.ndarray:
+    """World Z up, Y along the bone's heading (its direction projected on the floor)."""
     heading = rot[:, 1].copy()
     heading[2] = 0.0
     if np.linalg.norm(heading) < 1e-6:  # vertical bone: use its X for heading
@@ -160,11 +161,76 @@ def _level_box(verts_world: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> Col
         heading = np.cross([0.0, 0.0, 1.0], heading)
     y = heading / np.linalg.norm(heading)
     z = np.array([0.0, 0.0, 1.0])
-    level = np.column_stack([np.cross(y, z), y, z])
-    box = colliders_from_vertices((verts_world - pos) @ level, "box")
+    return np.column_stack([np.cross(y, z), y, z])
+
+
+def _level_box(verts_world: np.ndarray, pos: np.ndarray, rot: np.ndarray,
+               floor_z: Optional[float] = None) -> Collider:
+    """Foot and toe boxes: the bounding box in a level frame (world Z up, Y along
+    the bone's heading), so the sole is flat on the floor whatever the bone's
+    tilt; with ``floor_z`` (world), its bottom face is at that height. Returned
+    in the bone frame."""
+    level = _level_frame(rot)
+    local = (verts_world - pos) @ level
+    if floor_z is not None:
+        local = np.vstack([local, [[local[0, 0], local[0, 1], floor_z - pos[2]]]])
+    box = colliders_from_vertices(local, "box")
     to_bone = rot.T @ level
     return Collider("box", box.size, tuple(float(x) for x in to_bone @ np.asarray(box.pos)),
                     tuple(float(x) for x in mat_to_quat(to_bone)))
+
+
+@dataclass
+class _Sole:
+    """One foot's sole: its height (world z) and the extra points its foot box must cover."""
+
+    floor_z: float
+    heel: np.ndarray             # (N, 3) world
+    parent: Optional[str] = None  # the shin: its vertices below heel_z belong to the sole, not to its collider
+    heel_z: float = -math.inf
+
+
+# Two soles less than this apart in height (m) at rest are put on one level (the lower).
+SOLE_LEVEL_TOLERANCE = 0.03
+
+
+def _soles(bones: Sequence[BoneInput], roles: Roles) -> dict[str, _Sole]:
+    """A flat sole under each foot, heel to toe tip (foot body name -> _Sole).
+
+    The sole's height is the lowest vertex of the foot and its toes (so a foot never
+    stands on its toe box alone), the two soles on one level when they are within
+    SOLE_LEVEL_TOLERANCE. The heel: the foot's own vertices, its ``sole_points`` (a heel
+    bone), and the vertices of the foot's parent (the shin) well below the ankle, which
+    automatic weights often give to the shin.
+    """
+    by = {b.name: b for b in bones}
+    soles: dict[str, _Sole] = {}
+    for foot_name, toes_name in ((roles.left_foot, roles.left_toes), (roles.right_foot, roles.right_toes)):
+        foot = by.get(foot_name)
+        if foot is None:
+            continue
+        parts = [np.asarray(foot.vertices, float).reshape(-1, 3)]
+        if toes_name != foot_name and toes_name in by:
+            parts.append(np.asarray(by[toes_name].vertices, float).reshape(-1, 3))
+        extra = np.asarray(foot.sole_points, float).reshape(-1, 3)
+        low = np.concatenate(parts + [extra])
+        if not len(low):
+            continue
+        floor_z = float(low[:, 2].min())
+        heel = [extra]
+        ankle_z = float(foot.pos[2])
+        heel_z = ankle_z - 0.25 * (ankle_z - floor_z)
+        parent = by.get(foot.parent) if foot.parent else None
+        if parent is not None and len(parent.vertices) and ankle_z > floor_z:
+            pv = np.asarray(parent.vertices, float).reshape(-1, 3)
+            heel.append(pv[pv[:, 2] < heel_z])
+        soles[foot_name] = _Sole(floor_z, np.concatenate(heel), parent.name if parent else None, heel_z)
+    if len(soles) == 2:
+        a, b = soles.values()
+        if abs(a.floor_z - b.floor_z) < SOLE_LEVEL_TOLERANCE:
+            for sole in soles.values():
+                sole.floor_z = min(a.floor_z, b.floor_z)
+    return soles
 
 
 def _collider_volume(c: Collider) -> float:
@@ -187,6 +253,11 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
     """
     by_name = {}
     box_bodies = {getattr(roles, r) for r in BOX_ROLES}
+    soles = _soles(bones, roles)
+    sole_of, heel_cut = {}, {s.parent: s.heel_z for s in soles.values() if s.parent}
+    for foot, toes in ((roles.left_foot, roles.left_toes), (roles.right_foot, roles.right_toes)):
+        if foot in soles:
+            sole_of[foot] = sole_of[toes] = soles[foot].floor_z
     bodies: list[Body] = []
     for bone in bones:
         if bone.name in by_name:
@@ -207,13 +278,21 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
             lpos, lrot = _relative(p.pos, p.rot, bone.pos, rot)
         verts_world = np.asarray(bone.vertices, float).reshape(-1, 3)
         local = (verts_world - np.asarray(bone.pos, float)) @ rot  # world -> bone frame
+        collider_local = local
+        if bone.name in heel_cut and np.any(verts_world[:, 2] >= heel_cut[bone.name]):
+            collider_local = local[verts_world[:, 2] >= heel_cut[bone.name]]   # its heel is in the foot's sole
         kind = "box" if bone.name in box_bodies else "capsule"
         if len(local):
             try:
                 if kind == "box":
-                    collider = _level_box(verts_world, np.asarray(bone.pos, float), rot)
+                    pts = verts_world
+                    if bone.name in soles:   # the heel: footprint only, at sole height
+                        heel = soles[bone.name].heel.copy()
+                        heel[:, 2] = soles[bone.name].floor_z
+                        pts = np.vstack([verts_world, heel])
+                    collider = _level_box(pts, np.asarray(bone.pos, float), rot, sole_of.get(bone.name))
                 else:
-                    collider = colliders_from_vertices(local, kind)
+                    collider = colliders_from_vertices(collider_local, kind)
             except RigError as exc:
                 raise RigError(f"body {bone.name!r}: {exc}") from None
         else:

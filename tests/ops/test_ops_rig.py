@@ -64,9 +64,12 @@ def test_export_mjcf_equals_the_sim_model(tmp_path):
     ref = mujoco.MjModel.from_xml_string(build_mjcf(RigSpec.load(DEFAULT_RIG)))
     for field in ("nbody", "njnt", "ngeom", "nu", "nq", "nmesh"):
         assert getattr(ours, field) == getattr(ref, field), field
-    for field in ("body_pos", "body_quat", "body_mass", "body_inertia", "geom_size", "geom_pos", "jnt_range",
+    for field in ("body_pos", "body_mass", "body_inertia", "geom_size", "geom_pos", "jnt_range",
                   "jnt_axis", "actuator_gainprm", "dof_armature", "qpos0", "key_qpos"):
         assert np.allclose(getattr(ours, field), getattr(ref, field), atol=1e-5), field
+    # q and -q are the same rotation: compare body rotations, not the sign of their quaternions
+    dots = np.abs(np.sum(ours.body_quat * ref.body_quat, axis=1))
+    assert np.allclose(dots, 1.0, atol=1e-5), dots
     data = mujoco.MjData(ours)
     mujoco.mj_step(ours, data)
     assert np.all(np.isfinite(data.qpos))

@@ -68,7 +68,10 @@ def mat_to_quat(m: np.ndarray) -> np.ndarray:
         q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
     q = np.array(q)
     q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
+    # q and -q are one rotation: the first component clear of float noise is made positive, so a
+    # half-turn (w ~ 0) does not flip sign with the noise of the CPU or of Blender's float32 matrices
+    lead = next((c for c in q if abs(c) > 1e-6), q[0])
+    return q if lead >= 0 else -q
 
 
 def bone_frame(head: Sequence[float], tail: Sequence[float], up: Sequence[float]) -> np.ndarray:

@@ -52,6 +52,7 @@ def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     col = layout.column(align=True)
     col.prop(rig, "deform_only")
     col.prop(rig, "merge_fingers")
+    col.prop(rig, "keep_twist_bones")
     col.prop(rig, "visual_meshes")
     col.prop(rig, "total_mass")
     col = layout.column(align=True)

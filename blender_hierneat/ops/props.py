@@ -64,6 +64,12 @@ class HIERNEAT_PG_rig(bpy.types.PropertyGroup):
         description="Finger bones merge into the hand instead of becoming bodies",
         default=True,
     )
+    keep_twist_bones: BoolProperty(
+        name="Keep Twist Bones",
+        description="Twist/roll and segment (.001) bones become bodies of their own instead of merging "
+                    "into their main segment",
+        default=False,
+    )
     visual_meshes: BoolProperty(
         name="Visual Meshes",
         description="Store each body's piece of mesh in the RigSpec (for MuJoCo visuals)",
@@ -170,7 +176,7 @@ class HIERNEAT_PG_scene(bpy.types.PropertyGroup):
 def import_options(rig: HIERNEAT_PG_rig) -> ImportOptions:
     """The rig settings as the plain dataclass ``sim`` reads."""
     return ImportOptions(deform_only=rig.deform_only, merge_fingers=rig.merge_fingers,
-                         visual_meshes=rig.visual_meshes, total_mass=rig.total_mass, roles=rig.roles_dict())
+                         keep_twist_bones=rig.keep_twist_bones, visual_meshes=rig.visual_meshes, total_mass=rig.total_mass, roles=rig.roles_dict())
 
 
 def enabled_modules(playback: HIERNEAT_PG_playback, names: list[str]) -> list[str]:

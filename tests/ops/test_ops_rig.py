@@ -211,14 +211,14 @@ def test_negative_scale_is_a_clear_error(tmp_path):
 
 def test_colliding_bone_names_are_made_unique(tmp_path):
     bones = dict(BIPED)
-    bones["ear L"] = ("head", (0.05, 0, 1.6), (0.1, 0, 1.6))
-    bones["ear_L"] = ("head", (-0.05, 0, 1.6), (-0.1, 0, 1.6))
+    bones["horn L"] = ("head", (0.05, 0, 1.6), (0.1, 0, 1.6))      # (not "ear": face bones merge into the head)
+    bones["horn_L"] = ("head", (-0.05, 0, 1.6), (-0.1, 0, 1.6))
     arm = make_armature(bones)
     skin_mesh(arm, bones)
     activate(arm)
     spec, warnings = extract_rigspec(bpy.context, arm, ImportOptions())
-    assert {spec.body("ear_L").bone, spec.body("ear_L_2").bone} == {"ear L", "ear_L"}
-    assert any("both sanitise to 'ear_L'" in w for w in warnings)
+    assert {spec.body("horn_L").bone, spec.body("horn_L_2").bone} == {"horn L", "horn_L"}
+    assert any("both sanitise to 'horn_L'" in w for w in warnings)
 
 
 def test_role_fields_override_and_unknown_bone_is_an_error(tmp_path):

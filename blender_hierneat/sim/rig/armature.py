@@ -9,16 +9,32 @@ testable without Blender.
 Rules (documented for users in the panel's tooltips):
 
 - Candidate bones: deform bones only (``deform_only``, the default), and
-  finger bones are merged into the hand (``merge_fingers``, the default).
+  not: end leaves (``_End``, ``nub``), helper bones with no role of their own
+  (``DEF-pelvis.L``, breasts, heel markers, face, IK targets, corrective bones:
+  ``bone_names``), fingers (``merge_fingers``, the default), and, unless
+  ``keep_twist_bones``, twist/roll bones under a bone of the same part and
+  segment bones (``DEF-thigh.L.001`` under ``DEF-thigh.L``).
+- The deform hierarchy: a candidate's parent is its nearest candidate
+  ancestor, where an ``ORG-x``/``MCH-x`` parent stands for its ``DEF-x`` twin
+  (Rigify parents ``DEF-thigh.L`` to ``ORG-spine``, meaning ``DEF-spine``).
 - A candidate bone becomes a body if it owns vertices: the vertices of meshes
   parented to it (parent type BONE), and the vertices of skinned meshes whose
   largest weight is in its vertex group. A candidate that has a vertex group
   (or a bone-parented mesh) but no vertex in it, or whose vertices all sit at
   one point (zero-size bounding box), still becomes a body, with the fallback
-  collider: a capsule along the bone, radius ``fallback_radius`` x length;
-  a warning says so.
+  collider (a capsule along the bone, radius ``fallback_radius`` x length; a
+  warning says so) when weighted bones hang below it or it is a head, hand,
+  foot or toe; an unweighted leaf of any other part is merged.
 - Every other bone merges into its nearest ancestor that is a body: its
-  vertices go there. The bodies must form one tree (one root, the pelvis).
+  vertices go there, a merged segment or twist bone lengthens it, and
+  ``RigSpec.merged_bones`` lists the merge and why. The bodies must form one
+  tree (one root, the pelvis); trees under one bone without geometry
+  (Character Creator's hip over pelvis and waist) are joined at the pelvis.
+- Refused with a message naming the bone: one bone, a vertex that is not a
+  finite number, a zero-length body bone, more than ``MAX_BODIES`` bodies,
+  roles that cannot be guessed, and (when the roles are guessed) a character
+  that is not an upright biped (more than two feet, head not above the pelvis,
+  feet not below it, a hand at floor level).
 - Joint DoFs, in the bone frame: 1 hinge about X for forearms, shins and toes,
   3 orthogonal hinges (X, Y, Z) otherwise; an axis with IK lock
   (``lock_ik_x``) has no DoF. Ranges: the bone's IK limits where set
@@ -41,13 +57,14 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from .bone_names import BoneClass, classify_bone, unique_names
-from .spec import ROLE_NAMES, RigError, RigSpec, Roles
+from .bone_names import BoneClass, classify_bone, is_twist_bone, segment_base, unique_names
+from .spec import ROLE_NAMES, MergedBone, RigError, RigSpec, Roles
 from .build import BoneInput, DofInput, build_rigspec
 
 META_FORMAT = "hierneat-bone-meta/1"
@@ -194,6 +211,7 @@ class ImportOptions:
     merge_fingers: bool = True
     visual_meshes: bool = True
     total_mass: float = 70.0
+    keep_twist_bones: bool = False  # twist/roll and segment (.001) bones become bodies of their own
     roles: dict[str, str] = field(default_factory=dict)   # role -> bone name; missing/empty: guessed
     fallback_radius: float = 0.25
     max_mesh_vertices: int = 5000   # a body's visual mesh above this is left out (its collider stays)
@@ -297,64 +315,263 @@ def _dofs_from_meta(bone: RawBone) -> list[DofInput]:
     return out
 
 
+# ------------------------------------------------------------------ which bones are bodies
+MAX_BODIES = 100                # more bodies than this is not a character HierNEAT can train
+ROLE_PARTS = ("head", "hand", "foot", "toes")   # an unweighted leaf of these parts stays a body
+_RIG_PREFIX_RE = re.compile(r"^(DEF|ORG|MCH)([-_.])")
+REASON_NON_DEFORM = "non-deform bone"
+REASON_END = "end leaf (a marker at the tip of a chain)"
+REASON_HELPER = "helper bone with no role of its own"
+REASON_FINGER = "finger (Merge Fingers)"
+REASON_TWIST = "twist/roll bone, part of its main segment"
+REASON_UNWEIGHTED_LEAF = "leaf bone with no weighted vertices"
+REASON_NO_GEOMETRY = "no weighted vertices"
+
+
+def deform_parents(bones: Sequence[RawBone], is_candidate) -> dict[str, Optional[str]]:
+    """The parent of every bone in the deform hierarchy: its nearest candidate ancestor.
+
+    Walks up through non-candidate parents; an ``ORG-x`` or ``MCH-x`` parent stands for its
+    ``DEF-x`` twin when that is a candidate (Rigify parents ``DEF-thigh.L`` to ``ORG-spine``,
+    i.e. to ``DEF-spine``), else the walk goes on to the nearest candidate ancestor. A twin that
+    would close a cycle is dropped for the nearest candidate ancestor.
+    """
+    by_name = {b.name: b for b in bones}
+
+    def nearest(b: RawBone, by_twin: bool) -> Optional[str]:
+        p = b.parent
+        while p is not None:
+            if is_candidate(p):
+                return p
+            m = _RIG_PREFIX_RE.match(p)
+            if by_twin and m:
+                twin = "DEF" + m.group(2) + p[m.end():]
+                if twin != b.name and twin in by_name and is_candidate(twin):
+                    return twin
+            p = by_name[p].parent
+        return None
+
+    out = {b.name: nearest(b, True) for b in bones}
+    for b in bones:                       # break cycles made by twins (real parents form a tree)
+        seen, cur = {b.name}, out[b.name]
+        while cur is not None and cur not in seen:
+            seen.add(cur)
+            cur = out[cur]
+        if cur is not None:
+            out[b.name] = nearest(b, False)
+    return out
+
+
+def _topological(names: Sequence[str], parent_of: dict[str, Optional[str]]) -> list[str]:
+    """``names`` parent-first under ``parent_of`` (stable: siblings keep their order)."""
+    present = set(names)
+    children: dict[Optional[str], list[str]] = {}
+    for n in names:
+        p = parent_of.get(n)
+        children.setdefault(p if p in present else None, []).append(n)
+    out: list[str] = []
+    stack = list(reversed(children.get(None, [])))
+    while stack:
+        n = stack.pop()
+        out.append(n)
+        stack.extend(reversed(children.get(n, [])))
+    return out
+
+
+def _check_meshes(data: ArmatureData, bones: list[RawBone]) -> None:
+    for m in data.meshes:
+        verts = np.asarray(m.vertices, dtype=float).reshape(-1, 3)
+        own = np.asarray(m.owner, dtype=np.int64)
+        if own.shape != (len(verts),):
+            raise RigError(f"mesh {m.name!r}: owner array does not match its vertices")
+        bad = np.flatnonzero(~np.isfinite(verts).all(axis=1))
+        if len(bad):
+            i = int(bad[0])
+            whose = f", weighted to bone {bones[own[i]].name!r}" if 0 <= own[i] < len(bones) else ""
+            raise RigError(f"mesh {m.name!r}: vertex {i} is not a finite number ({verts[i].tolist()}{whose}; "
+                           f"{len(bad)} such vertices); fix or delete them (Mesh > Clean Up) and export again")
+
+
+def _join_tops(tops: list[str], parent_of: dict[str, Optional[str]], classes: dict[str, BoneClass],
+               body_parent: dict[str, Optional[str]], warnings: list[str]) -> bool:
+    """Several body trees under one bone without geometry (Character Creator's ``CC_Base_Hip``
+    over ``Pelvis`` and ``Waist``; MMD's lower and upper body): attach the other tops to the
+    pelvis top. Returns False when the trees share no ancestor."""
+    def ancestors(n: str) -> list[str]:
+        out, p = [], parent_of.get(n)
+        while p is not None:
+            out.append(p)
+            p = parent_of.get(p)
+        return out
+
+    common = set(ancestors(tops[0]))
+    for t in tops[1:]:
+        common &= set(ancestors(t))
+    if not common:
+        return False
+    shared = next(a for a in ancestors(tops[0]) if a in common)
+    below = {t: sum(1 for n in body_parent if _under(n, t, body_parent)) for t in tops}
+    main = next((t for t in tops if classes[t].part == "pelvis"), None) or max(tops, key=lambda t: below[t])
+    others = [t for t in tops if t != main]
+    for t in others:
+        body_parent[t] = main
+    warnings.append(f"bone {shared!r} has no geometry and holds {len(tops)} body trees; "
+                    f"{', '.join(repr(t) for t in others)} {'is' if len(others) == 1 else 'are'} attached to "
+                    f"the pelvis body {main!r}")
+    return True
+
+
+def _under(n: Optional[str], top: str, parent_of: dict[str, Optional[str]]) -> bool:
+    while n is not None:
+        if n == top:
+            return True
+        n = parent_of.get(n)
+    return False
+
+
+def _world_tail(b: RawBone) -> np.ndarray:
+    return np.asarray(b.head, float) + np.asarray(b.rot, float)[:, 1] * b.length
+
+
+def _check_upright_biped(roles: dict[str, str], by_name: dict[str, RawBone], kept: list[str],
+                         classes: dict[str, BoneClass]) -> None:
+    """A clear error for a character the tasks cannot train: a quadruped, a lying or
+    upside-down rig (HierNEAT's tasks are for upright two-legged characters)."""
+    pelvis = by_name[roles["pelvis"]].head
+    top = _world_tail(by_name[roles["head"]])
+    zs = np.concatenate([[by_name[n].head[2], _world_tail(by_name[n])[2]] for n in kept])
+    height = float(zs.max() - zs.min())
+    rise = float(top[2] - pelvis[2])
+    ahead = float(np.linalg.norm(top[:2] - pelvis[:2]))
+    if rise <= ahead:
+        raise RigError(f"the body is not upright: the head {roles['head']!r} is {rise:.2f} m above the pelvis "
+                       f"{roles['pelvis']!r} and {ahead:.2f} m away from it sideways (a quadruped, or a rig "
+                       f"lying down?); HierNEAT trains upright two-legged characters")
+    for side in ("left", "right"):
+        foot = by_name[roles[f"{side}_foot"]]
+        if foot.head[2] >= pelvis[2]:
+            raise RigError(f"the {side} foot {foot.name!r} is not below the pelvis {roles['pelvis']!r} "
+                           f"({foot.head[2]:.2f} m against {pelvis[2]:.2f} m); check the roles")
+    hand = by_name[roles["right_hand"]]
+    if min(hand.head[2], _world_tail(hand)[2]) < zs.min() + 0.12 * height:
+        raise RigError(f"the right hand {hand.name!r} is at floor level: a front leg of a quadruped? "
+                       f"HierNEAT trains upright two-legged characters (check the roles)")
+
+
 # ------------------------------------------------------------------ main
 def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOptions()
                           ) -> tuple[RigSpec, list[str]]:
     """Decide the bodies, roles and DoFs of an armature and build its RigSpec.
 
-    Returns ``(spec, warnings)``; raises RigError with a message for the user
-    when no rig can be made (no geometry, several roots, missing roles...).
+    Returns ``(spec, warnings)``; ``spec.merged_bones`` lists every bone that went into
+    another body and why. Raises RigError with a message for the user, naming the bone, when
+    no rig can be made (no geometry, several roots, missing roles, not a biped...).
     """
     warnings: list[str] = []
     bones = list(data.bones)
     if not bones:
         raise RigError(f"armature {data.name!r} has no bones")
     index = {b.name: i for i, b in enumerate(bones)}
+    by_name = {b.name: b for b in bones}
     classes = {b.name: classify_bone(b.name) for b in bones}
     for b in bones:
         if b.parent is not None and b.parent not in index:
             raise RigError(f"bone {b.name!r}: unknown parent {b.parent!r}")
         if index.get(b.parent, -1) > index[b.name]:
             raise RigError(f"bone {b.name!r} is listed before its parent {b.parent!r}")
+    if len(bones) == 1:
+        raise RigError(f"armature {data.name!r} has one bone ({bones[0].name!r}); a character needs a pelvis, "
+                       f"a spine and head, an arm and two legs with feet")
+    _check_meshes(data, bones)
 
-    def candidate(b: RawBone) -> bool:
+    # Why a bone can never be a body (None: it can).
+    def base_reason(b: RawBone) -> Optional[str]:
+        part = classes[b.name].part
         if options.deform_only and not b.deform:
-            return False
-        if options.merge_fingers and classes[b.name].part == "finger":
-            return False
-        return True
+            return REASON_NON_DEFORM
+        if part == "end":
+            return REASON_END
+        if part == "helper":
+            return REASON_HELPER
+        if options.merge_fingers and part == "finger":
+            return REASON_FINGER
+        return None
+
+    reason = {b.name: base_reason(b) for b in bones}
+    parent_of = deform_parents(bones, lambda n: reason[n] is None)
+    if not options.keep_twist_bones:
+        names = set(index)
+        for b in bones:
+            if reason[b.name] is not None:
+                continue
+            up = parent_of[b.name]
+            while up is not None and reason[up] is not None:
+                up = parent_of[up]
+            same = up is not None and (classes[up].part, classes[up].side) == \
+                (classes[b.name].part, classes[b.name].side)
+            base = segment_base(b.name, names)
+            if base is not None and reason[base] is None and _under(up, base, parent_of) and \
+                    classes[base].part == classes[b.name].part:
+                reason[b.name] = f"segment of {base!r}"
+            elif same and is_twist_bone(b.name):
+                reason[b.name] = REASON_TWIST
 
     owned = np.zeros(len(bones), dtype=np.int64)
     declared: dict[str, list[str]] = {}
     for m in data.meshes:
         own = np.asarray(m.owner, dtype=np.int64)
-        if own.shape != (len(m.vertices),):
-            raise RigError(f"mesh {m.name!r}: owner array does not match its vertices")
-        valid = own[own >= 0]
-        owned += np.bincount(valid, minlength=len(bones))[:len(bones)]
+        owned += np.bincount(own[own >= 0], minlength=len(bones))[:len(bones)]
         for g in m.groups:
             declared.setdefault(g, []).append(m.name)
-    kept = [b.name for i, b in enumerate(bones)
-            if candidate(b) and (owned[i] > 0 or b.name in declared)]
+    order = _topological([b.name for b in bones], parent_of)
+    weighted_below: set[str] = set()      # candidates with weighted candidate bones at or below them
+    for n in reversed(order):
+        if reason[n] is None and (owned[index[n]] > 0 or n in weighted_below):
+            weighted_below.add(n)
+            if parent_of[n] is not None:
+                weighted_below.add(parent_of[n])
+    kept: list[str] = []
+    kept_set: set[str] = set()
+
+    def kept_ancestor(name: Optional[str]) -> Optional[str]:
+        while name is not None and name not in kept_set:
+            name = parent_of[name]
+        return name
+
+    for n in order:
+        if reason[n] is not None:
+            continue
+        # An unweighted bone is a body (fallback capsule) only inside the tree: not above the top body.
+        inside = kept_ancestor(parent_of[n]) is not None
+        if owned[index[n]] > 0 or (n in declared and inside and (n in weighted_below
+                                                                 or classes[n].part in ROLE_PARTS)):
+            kept.append(n)
+            kept_set.add(n)
+        else:
+            reason[n] = REASON_UNWEIGHTED_LEAF if n in declared else REASON_NO_GEOMETRY
     if not kept:
         hint = " (only deform bones count: untick 'Deform bones only' to use the others)" \
             if options.deform_only and any(owned) else ""
         raise RigError(f"armature {data.name!r} has no geometry: parent meshes to its bones "
                        f"(parent type Bone) or skin a mesh to it with vertex groups{hint}")
-    kept_set = set(kept)
-
-    def kept_ancestor(name: Optional[str]) -> Optional[str]:
-        while name is not None and name not in kept_set:
-            name = bones[index[name]].parent
-        return name
-
+    if len(kept) > MAX_BODIES:
+        raise RigError(f"armature {data.name!r}: {len(kept)} bones would become bodies, more than {MAX_BODIES} "
+                       f"(the first beyond the limit: {kept[MAX_BODIES]!r}); merge bones (Merge Fingers, untick "
+                       f"Deform on extra bones) so the character has at most {MAX_BODIES} bodies")
+    for n in kept:
+        if not by_name[n].length > 1e-6:
+            raise RigError(f"bone {n!r} has zero length (its head and tail are at the same point); give it a "
+                           f"length, or untick Deform on it if it is not a body")
     body_of_bone = {b.name: kept_ancestor(b.name) for b in bones}
-    body_parent = {n: kept_ancestor(bones[index[n]].parent) for n in kept}
+    body_parent = {n: kept_ancestor(parent_of[n]) for n in kept}
     tops = [n for n in kept if body_parent[n] is None]
-    if len(tops) != 1:
+    if len(tops) > 1 and not _join_tops(tops, parent_of, classes, body_parent, warnings):
         raise RigError(f"the bones with geometry form {len(tops)} separate trees (tops: {', '.join(tops)}); "
                        f"a rig needs one root: give the common parent bone geometry, or parent the trees "
                        f"to one bone")
+    kept = _topological(kept, body_parent)
+    for t in tops:                      # joined tops: their bones' vertices follow them
+        body_of_bone[t] = t
 
     # Map every vertex to its body; collect triangles whose three corners share a body.
     body_index = {n: k for k, n in enumerate(kept)}
@@ -388,15 +605,25 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
         warnings.append(f"{dropped} vertices belong to no body (no weight, or weighted only to bones "
                         f"outside the body tree) and are ignored")
 
-    names, rename_warnings = unique_names([bones[index[n]].meta.body if bones[index[n]].meta else n
-                                           for n in kept])
+    names, rename_warnings = unique_names([by_name[n].meta.body if by_name[n].meta else n for n in kept])
     warnings += rename_warnings
     body_name = dict(zip(kept, names))
-    forward = _facing([bones[index[n]] for n in kept], classes)
+    merges = [MergedBone(bone=b.name, body=body_name[body_of_bone[b.name]], reason=reason[b.name])
+              for b in bones
+              if b.name not in kept_set and body_of_bone[b.name] is not None
+              and (b.deform or owned[index[b.name]] > 0) and reason[b.name] is not None]
+    length = {n: float(by_name[n].length) for n in kept}
+    for mb in merges:                   # a merged segment lengthens its main bone (Rigify's thigh.001...)
+        src = by_name[mb.bone]
+        if mb.reason.startswith("segment of") or mb.reason == REASON_TWIST:
+            main = body_of_bone[mb.bone]
+            along = float(np.dot(_world_tail(src) - by_name[main].head, by_name[main].rot[:, 1]))
+            length[main] = max(length[main], along)
+    forward = _facing([by_name[n] for n in kept], classes)
 
     inputs: list[BoneInput] = []
     for n in kept:
-        rb = bones[index[n]]
+        rb = by_name[n]
         verts = np.concatenate(verts_of[n]) if verts_of[n] else np.zeros((0, 3))
         faces = np.concatenate(faces_of[n]) if faces_of[n] else None
         if not len(verts):
@@ -424,16 +651,22 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
             mass = None
         inputs.append(BoneInput(
             name=body_name[n], parent=body_name[body_parent[n]] if body_parent[n] else None,
-            pos=tuple(float(x) for x in rb.head), rot=np.asarray(rb.rot, float), length=float(rb.length),
+            pos=tuple(float(x) for x in rb.head), rot=np.asarray(rb.rot, float), length=length[n],
             vertices=verts, faces=faces if options.visual_meshes else None, dofs=dofs, mass=mass, kind=kind))
 
-    roles_bones = _resolve_roles(bones, kept, body_of_bone, options, warnings)
+    feet = [n for n in kept if classes[n].part == "foot"]
+    if len(feet) > 2 and not options.roles:
+        raise RigError(f"{len(feet)} bones read as feet ({', '.join(repr(n) for n in feet[:4])}): a quadruped "
+                       f"or a many-legged creature? HierNEAT trains upright two-legged characters")
+    roles_bones = _resolve_roles(bones, kept, body_of_bone, body_parent, options, warnings)
+    if not options.roles:
+        _check_upright_biped(roles_bones, by_name, kept, classes)
     roles = Roles(**{r: body_name[b] for r, b in roles_bones.items()})
     if data.meta is not None:
         rig_name, hand_site, notes = data.meta.name, data.meta.hand_site, data.meta.notes
     else:
-        hand = bones[index[roles_bones["right_hand"]]]
-        rig_name, hand_site, notes = data.name, (0.0, float(hand.length), 0.0), \
+        hand = by_name[roles_bones["right_hand"]]
+        rig_name, hand_site, notes = data.name, (0.0, float(length[hand.name]), 0.0), \
             f"extracted from Blender armature {data.name!r}"
     given = sum(i.mass for i in inputs if i.mass)
     total = options.total_mass if any(i.mass is None for i in inputs) else None
@@ -444,15 +677,16 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
                          fallback_radius=options.fallback_radius)
     for body, n in zip(spec.bodies, kept):
         body.bone = n      # build_rigspec validated the spec; the source bone names are non-empty strings
+    spec.merged_bones = merges
     return spec, warnings
 
 
 def _resolve_roles(bones: list[RawBone], kept: list[str], body_of_bone: dict[str, Optional[str]],
-                   options: ImportOptions, warnings: list[str]) -> dict[str, str]:
+                   body_parent: dict[str, Optional[str]], options: ImportOptions,
+                   warnings: list[str]) -> dict[str, str]:
     index = {b.name: i for i, b in enumerate(bones)}
-    kept_set = set(kept)
-    pairs = [(n, _nearest(bones, index, kept_set, bones[index[n]].parent)) for n in kept]
-    guessed = guess_roles(pairs, heights={n: float(bones[index[n]].head[2]) for n in kept})
+    guessed = guess_roles([(n, body_parent[n]) for n in kept],
+                          heights={n: float(bones[index[n]].head[2]) for n in kept})
     out: dict[str, str] = {}
     for role in ROLE_NAMES:
         chosen = (options.roles or {}).get(role) or None
@@ -479,15 +713,12 @@ def _resolve_roles(bones: list[RawBone], kept: list[str], body_of_bone: dict[str
                             f"plays it")
     missing = [r for r in ROLE_NAMES if out[r] is None]
     if missing:
-        raise RigError(f"could not guess role(s) {', '.join(missing)} from the bone names; set them in "
-                       f"the HierNEAT panel (Rig > Roles)")
+        legs = "" if any(classify_bone(n).part in ("thigh", "shin", "foot") for n in kept) else \
+            " (no bone reads as a leg: thigh, shin, foot)"
+        raise RigError(f"could not guess role(s) {', '.join(missing)} from the bone names{legs}; the bodies are "
+                       f"{', '.join(repr(n) for n in kept[:12])}{' ...' if len(kept) > 12 else ''}; set the "
+                       f"roles in the HierNEAT panel (Rig > Roles)")
     return out
-
-
-def _nearest(bones, index, kept_set, name):
-    while name is not None and name not in kept_set:
-        name = bones[index[name]].parent
-    return name
 
 
 def orthonormal_bone_frame(m3: np.ndarray) -> tuple[np.ndarray, bool]:

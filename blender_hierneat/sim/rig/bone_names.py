@@ -3,8 +3,11 @@
 Pure Python (no bpy) so it is unit-testable and usable by scripts. Handles
 the common naming schemes: Rigify (``DEF-thigh.L``, ``DEF-spine.003``),
 Mixamo (``mixamorig:LeftUpLeg``), Unreal (``thigh_l``, ``ball_r``), 3ds Max
-Biped (``Bip01 L Thigh``), Character Creator (``CC_Base_L_Foot``), and plain
-``.L/.R``, ``_l/_r``, ``Left/Right`` prefixes and suffixes.
+Biped (``Bip01 L Thigh``), Character Creator / iClone (``CC_Base_L_Foot``), VRM
+(``J_Bip_L_UpperLeg``), MMD's standard Japanese names (``左ひざ``), and plain
+``.L/.R``, ``_l/_r``, ``Left/Right`` prefixes and suffixes. Helper bones (breasts,
+heel markers, face, IK targets, corrective bones), twist/roll bones and segment
+bones (``.001``) are recognised so the armature reader can merge them.
 
 Guesses are only defaults: the panel shows the roles and the user can change
 them; tasks read roles from the RigSpec, never from names.
@@ -17,17 +20,18 @@ from dataclasses import dataclass
 from typing import Optional
 
 PARTS = ("pelvis", "spine", "neck", "head", "shoulder", "upper_arm", "forearm", "hand", "finger",
-         "thigh", "shin", "foot", "toes", "end", "other")
+         "thigh", "shin", "foot", "toes", "end", "helper", "other")
 
 # Joint kind (a key of rig_build.GAIN_TABLE) per body part.
 KIND_OF_PART = {
     "pelvis": "generic", "spine": "spine", "neck": "neck", "head": "neck",
     "shoulder": "shoulder", "upper_arm": "shoulder", "forearm": "elbow", "hand": "generic",
     "finger": "generic", "thigh": "hip", "shin": "knee", "foot": "ankle", "toes": "toes",
-    "end": "generic", "other": "generic",
+    "end": "generic", "helper": "generic", "other": "generic",
 }
 
-_PREFIX_RE = re.compile(r"^(?:DEF|ORG|MCH)[-_.]|^CC_Base_|^Bip0*1[ _]|^b_|^bn_|^jnt_|^j_", re.IGNORECASE)
+_PREFIX_RE = re.compile(r"^(?:DEF|ORG|MCH)[-_.]|^CC_Base_|^Bip0*1[ _]|^J_Bip_C_|^J_Bip_(?=[LR]_)|^b_|^bn_|^jnt_|^j_",
+                        re.IGNORECASE)
 _SIDE_SUFFIX_RE = re.compile(r"(?:[._\- ])(l|r|left|right)((?:[._]\d+)*)$", re.IGNORECASE)
 _SIDE_PREFIX_RE = re.compile(r"^(l|r|left|right)[._\- ]", re.IGNORECASE)
 _SIDE_CAMEL_PREFIX_RE = re.compile(r"^(Left|Right)(?=[A-Z0-9_])")
@@ -67,9 +71,58 @@ class BoneClass:
         return KIND_OF_PART[self.part]
 
 
+# MMD (PMX) standard bone names, translated to words the keywords below know (longest first).
+_MMD_WORDS = (
+    ("上半身", "spine"), ("下半身", "pelvis"), ("足首", "foot"), ("足先EX", "toes"), ("つま先", "toe_end"),
+    ("ひざ", "shin"), ("ひじ", "forearm"), ("手首", "hand"), ("腕捩", "upper_arm_twist"),
+    ("手捩", "forearm_twist"), ("親指", "thumb"), ("人指", "index"), ("中指", "middle"), ("薬指", "ring"),
+    ("小指", "pinky"), ("センター", "center"), ("グルーブ", "groove"), ("ＩＫ", "_ik"), ("IK", "_ik"),
+    ("足", "thigh"), ("腕", "upper_arm"), ("肩", "shoulder"), ("首", "neck"), ("頭", "head"), ("目", "eye"),
+    ("左", "Left_"), ("右", "Right_"),
+)
+# A bone whose name has one of these words (as a whole token) has no role of its own: breasts,
+# heel markers, face bones, IK/pole targets, corrective and "share" bones, secondary/adjust bones
+# (VRM J_Sec_/J_Adj_), MMD's centre and groove. Its vertices merge into its parent body.
+_HELPER_TOKENS = frozenset((
+    "breast", "bust", "heel", "jiggle", "hair", "skirt", "cape", "cloth", "eye", "eyes", "jaw", "teeth",
+    "tooth", "tongue", "lip", "lips", "brow", "lid", "cheek", "chin", "nose", "ear", "weapon", "prop",
+    "socket", "attach", "ik", "pole", "target", "sec", "adj", "facial", "corrective", "share", "bck", "fwd",
+    "center", "groove", "interaction",
+))
+_TWIST_TOKENS = frozenset(("twist", "roll"))
+_TOKEN_RE = re.compile(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|\d+")
+_SEGMENT_RE = re.compile(r"^(.+)\.(\d{3})$")
+
+
+def _translate_mmd(stem: str) -> str:
+    if stem.isascii():
+        return stem
+    for jp, en in _MMD_WORDS:
+        stem = stem.replace(jp, en)
+    return stem
+
+
+def name_tokens(name: str) -> list[str]:
+    """The lower-case words of a bone name without prefixes: ``CC_Base_L_UpperarmTwist01`` ->
+    ``["l", "upperarm", "twist", "01"]``."""
+    return [t.lower() for t in _TOKEN_RE.findall(strip_prefixes(name))]
+
+
+def is_twist_bone(name: str) -> bool:
+    """A twist or roll bone (``upperarm_twist_01_l``, ``CC_Base_L_ForearmTwist01``, ``forearm_roll.L``)."""
+    return any(t in _TWIST_TOKENS for t in name_tokens(name))
+
+
+def segment_base(name: str, names) -> Optional[str]:
+    """The main bone of a segment bone: ``DEF-thigh.L.001`` -> ``DEF-thigh.L`` when that bone is in
+    ``names`` (Rigify's B-bone segments and Blender's ``.001`` duplicates), else None."""
+    m = _SEGMENT_RE.match(name)
+    return m.group(1) if m and m.group(1) in names else None
+
+
 def strip_prefixes(name: str) -> str:
     """Drop namespaces (``mixamorig:``) and rig prefixes (``DEF-``, ``CC_Base_``...)."""
-    stem = name.rsplit(":", 1)[-1].rsplit("|", 1)[-1]
+    stem = _translate_mmd(name.rsplit(":", 1)[-1].rsplit("|", 1)[-1])
     prev = None
     while prev != stem:
         prev = stem
@@ -102,7 +155,11 @@ def classify_bone(name: str) -> BoneClass:
         n = int(m.group(1)) if m.group(1) else 0
         part = "pelvis" if n == 0 else "spine" if n <= 3 else "neck" if n <= 5 else "head"
         return BoneClass(part, None)
-    for part, words in _KEYWORDS:
+    if any(w in low for w in _KEYWORDS[0][1]):
+        return BoneClass("end", side)
+    if _HELPER_TOKENS.intersection(name_tokens(name)) or ("pelvis" in low and side is not None):
+        return BoneClass("helper", side)       # DEF-pelvis.L / DEF-breast.R / ik_foot_l / CC_Base_L_Eye
+    for part, words in _KEYWORDS[1:]:
         if any(w in low for w in words):
             return BoneClass(part, side)
     if "leg" in low:  # Mixamo LeftLeg is the shin; UpLeg was caught above

@@ -106,6 +106,18 @@ class Body:
 
 
 @dataclass
+class MergedBone:
+    """A bone of the source armature that is not a body of its own: its vertices went into ``body``.
+
+    ``reason`` says why, for the export report (e.g. "twist bone", "segment of 'DEF-thigh.L'",
+    "helper bone with no role of its own", "finger (Merge Fingers)", "end leaf")."""
+
+    bone: str
+    body: str
+    reason: str
+
+
+@dataclass
 class Roles:
     """Which body plays which part; tasks never guess from bone names."""
 
@@ -129,6 +141,7 @@ class RigSpec:
     hand_site: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gains_source: str = ""
     notes: str = ""
+    merged_bones: list[MergedBone] = field(default_factory=list)   # read from an armature; [] otherwise
 
     # ----------------------------------------------------------------- lookup
     def body(self, name: str) -> Body:
@@ -153,6 +166,8 @@ class RigSpec:
     # ------------------------------------------------------------------- JSON
     def to_dict(self) -> dict:
         d = asdict(self)
+        if not d["merged_bones"]:
+            del d["merged_bones"]          # rigs that were not read from an armature keep their old form
         return {"format": RIG_FORMAT, **d}
 
     def to_json(self, indent: Optional[int] = None, digits: Optional[int] = None) -> str:
@@ -484,6 +499,19 @@ def _parse_rig(data: Any) -> RigSpec:
     if roles.pelvis != bodies[0].name:
         raise RigError(f"role 'pelvis' must be the root body {bodies[0].name!r}, got {roles.pelvis!r}")
 
+    merged = data.get("merged_bones", [])
+    if not isinstance(merged, list):
+        raise RigError("merged_bones must be a list")
+    merged_bones = []
+    for i, m in enumerate(merged):
+        m = _obj(m, f"merged_bones[{i}]", None)
+        _unknown_keys(m, MergedBone.__dataclass_fields__, f"merged_bones[{i}]", None)
+        entry = MergedBone(bone=_str(m.get("bone"), f"merged_bones[{i}] bone", None),
+                           body=_str(m.get("body"), f"merged_bones[{i}] body", None),
+                           reason=str(m.get("reason", "")))
+        if entry.body not in names:
+            raise RigError(f"merged_bones[{i}]: bone {entry.bone!r} is merged into unknown body {entry.body!r}")
+        merged_bones.append(entry)
     spec = RigSpec(
         name=_str(data.get("name"), "rig name", None),
         bodies=bodies,
@@ -491,6 +519,7 @@ def _parse_rig(data: Any) -> RigSpec:
         hand_site=_vec(data.get("hand_site", (0, 0, 0)), 3, "hand_site", roles.right_hand),
         gains_source=str(data.get("gains_source", "")),
         notes=str(data.get("notes", "")),
+        merged_bones=merged_bones,
     )
     return spec
 

@@ -300,10 +300,9 @@ def test_more_bodies_than_the_limit():
 
 
 def test_rigs_without_merges_keep_their_file_form():
-    import os
+    from blender_hierneat.sim.rig.files import find_rig
 
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    spec = RigSpec.load(os.path.join(root, "rigs", "humanoid16.json"))
+    spec = RigSpec.load(find_rig())
     assert spec.merged_bones == [] and "merged_bones" not in json.loads(spec.to_json())
     with pytest.raises(RigError, match=r"merged_bones\[0\]: bone 'x' is merged into unknown body 'nope'"):
         RigSpec.from_dict({**spec.to_dict(), "merged_bones": [{"bone": "x", "body": "nope", "reason": "?"}]})

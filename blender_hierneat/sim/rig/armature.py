@@ -215,6 +215,7 @@ class ImportOptions:
     roles: dict[str, str] = field(default_factory=dict)   # role -> bone name; missing/empty: guessed
     fallback_radius: float = 0.25
     max_mesh_vertices: int = 5000   # a body's visual mesh above this is left out (its collider stays)
+    masses: str = "human"           # "human": Winter's segment table for a humanoid; "volume": by collider volume
 
 
 # ------------------------------------------------------------------ roles
@@ -674,7 +675,7 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
         raise RigError(f"total mass {total:g} kg is not more than the masses already stored on bones "
                        f"({given:g} kg)")
     spec = build_rigspec(inputs, roles, name=rig_name, total_mass=total, hand_site=hand_site, notes=notes,
-                         fallback_radius=options.fallback_radius)
+                         fallback_radius=options.fallback_radius, masses=options.masses)
     for body, n in zip(spec.bodies, kept):
         body.bone = n      # build_rigspec validated the spec; the source bone names are non-empty strings
     spec.merged_bones = merges

@@ -19,6 +19,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .anthropometry import MASS_MODELS, MASS_SOURCE, NotHumanoid, human_masses, human_segments
 from .spec import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
 
 BOX_ROLES = ("left_foot", "right_foot", "left_toes", "right_toes")
@@ -245,15 +246,19 @@ def _collider_volume(c: Collider) -> float:
 
 def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
                   total_mass: Optional[float] = None, hand_site: Sequence[float] = (0, 0, 0),
-                  notes: str = "", fallback_radius: float = 0.25) -> RigSpec:
+                  notes: str = "", fallback_radius: float = 0.25, masses: str = "human") -> RigSpec:
     """Turn world-space bones into a validated RigSpec.
 
     ``bones`` parent-first. A bone without vertices gets a capsule along its
     length with radius ``fallback_radius * length`` (documented fallback).
     Masses: bones with ``mass`` keep it; the rest share ``total_mass`` minus
-    the given masses in proportion to collider volume. ``hand_site`` is in the
-    right-hand body's frame.
+    the given masses: ``masses="human"`` by Winter's segment table when the roles
+    and tree make a humanoid (see anthropometry.py; otherwise by volume, and the
+    notes say why), ``"volume"`` in proportion to collider volume (creatures).
+    ``hand_site`` is in the right-hand body's frame.
     """
+    if masses not in MASS_MODELS:
+        raise RigError(f"unknown mass model {masses!r}; use one of {', '.join(MASS_MODELS)}")
     by_name = {}
     box_bodies = {getattr(roles, r) for r in BOX_ROLES}
     soles = _soles(bones, roles)
@@ -331,9 +336,20 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
         left = total_mass - given
         if left <= 0:
             raise RigError(f"total mass {total_mass} kg is not more than the given masses ({given} kg)")
-        vols = np.array([_collider_volume(b.colliders[0]) for b in free])
-        for b, v in zip(free, vols):
-            b.mass = float(left * v / vols.sum())
+        share = {b.name: _collider_volume(b.colliders[0]) for b in bodies}
+        how = "masses by collider volume"
+        if masses == "human":
+            try:
+                seg = human_segments([b.name for b in bones], [b.parent for b in bones],
+                                     [b.pos for b in bones], [b.length for b in bones], roles)
+                share = human_masses(seg, share, {b.name: b.length for b in bones}, total_mass)
+                how = f"masses: {MASS_SOURCE}" + (f" (no {', '.join(seg.missing)})" if seg.missing else "")
+            except NotHumanoid as exc:
+                how = f"masses by collider volume, not by the human table: {exc}"
+        free_share = sum(share[b.name] for b in free)
+        for b in free:
+            b.mass = float(left * share[b.name] / free_share)
+        notes = f"{notes} {how}.".strip()
     spec = RigSpec(name=name, bodies=bodies, roles=roles, hand_site=tuple(float(x) for x in hand_site),
                    gains_source=GAINS_SOURCE, notes=notes)
     return spec.validate()

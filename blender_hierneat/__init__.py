@@ -9,7 +9,7 @@ bl_info = {
     "name": "HierNEAT",
     "author": "blender_hierneat developers",
     "version": (0, 1, 0),
-    "blender": (4, 2, 0),
+    "blender": (3, 4, 0),          # legacy add-on (tested on Debian's 3.4.1); the extension needs 4.2 (manifest)
     "location": "View3D > Sidebar > HierNEAT",
     "description": "Physics-based self-balancing characters: MuJoCo + hierarchical NEAT",
     "category": "Animation",

@@ -1,21 +1,42 @@
 """Everything that touches bpy: properties, operators, panel, rig extraction, bake, export, training jobs.
 
-Imported only from the package's ``register()``; each submodule registers its
-own CLASSES. Registration runs in order, unregistration in reverse.
+Imported only from the package's ``register()``. :mod:`.deps` (preferences, reports, the
+dependency installer; bpy and the standard library only) registers first and puts the module
+folders on ``sys.path``; the other submodules need numpy and mujoco, so they are imported and
+registered only once those import (at once, or after Install Dependencies). Each submodule
+registers its own CLASSES; unregistration runs in reverse.
 """
 
 from __future__ import annotations
 
-from . import operators, panel, props, training
+import importlib
 
-_MODULES = (props, training, operators, panel)
+from . import deps
+
+_NAMES = ("props", "training", "operators", "panel")
+_registered: list = []
+
+
+def register_main() -> None:
+    """Register the add-on proper (needs numpy, mujoco, neat-python)."""
+    if _registered:
+        return
+    for name in _NAMES:
+        module = importlib.import_module(f".{name}", __name__)
+        module.register()
+        _registered.append(module)
 
 
 def register() -> None:
-    for module in _MODULES:
-        module.register()
+    deps.register(on_installed=register_main)
+    if not deps.missing_modules():
+        register_main()
+    else:
+        print(f"HierNEAT: missing {', '.join(deps.missing_modules())} for Python {deps.PYVER}; "
+              f"Edit > Preferences > Add-ons > HierNEAT > Install Dependencies", flush=True)
 
 
 def unregister() -> None:
-    for module in reversed(_MODULES):
-        module.unregister()
+    while _registered:
+        _registered.pop().unregister()
+    deps.unregister()

@@ -30,10 +30,10 @@ from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty,
 from ..sim.neat.genome import ControllerError
 from ..sim.rig.spec import RigError
 from ..sim.training import jobs
+from . import deps
 from .props import BLEND_RELATIVE, import_options
 from .rig_extract import extract_rigspec, find_armature
 
-ADDON = __package__.rpartition(".")[0]      # "blender_hierneat" or "bl_ext.<repo>.blender_hierneat"
 STATES = (("IDLE", "Idle", ""), ("RUNNING", "Running", ""), ("DONE", "Done", ""),
           ("CANCELLED", "Cancelled", ""), ("FAILED", "Failed", ""))
 
@@ -41,28 +41,7 @@ _active: Optional[jobs.Job] = None          # the job the panel follows
 _active_scene: str = ""                     # the scene that started it (gets its controller)
 
 
-# ------------------------------------------------------------------ preferences
-class HIERNEAT_AP_preferences(bpy.types.AddonPreferences):
-    bl_idname = ADDON
-
-    interpreter: StringProperty(
-        name="Python Interpreter", subtype="FILE_PATH", default="",
-        description="Python that runs the training worker; empty: Blender's own "
-                    "(it needs numpy; mujoco and neat-python come from the extension's wheels)",
-    )
-    workers: IntProperty(
-        name="Worker Threads", default=0, min=0, soft_max=64,
-        description="Simulation threads of the training worker; 0: all cores but one",
-    )
-
-    def draw(self, context: bpy.types.Context) -> None:
-        col = self.layout.column()
-        col.prop(self, "interpreter")
-        if not self.interpreter.strip():
-            col.label(text=f"Default: {default_interpreter() or 'none found'}", icon="INFO")
-        col.prop(self, "workers")
-
-
+# ------------------------------------------------------------------ preferences (in .deps)
 def default_interpreter() -> str:
     return jobs.default_interpreter(blender_binary=getattr(bpy.app, "binary_path", "") or "")
 
@@ -70,8 +49,7 @@ def default_interpreter() -> str:
 def job_preferences(context: bpy.types.Context) -> tuple[str, int]:
     """(interpreter, worker threads) from the add-on preferences, defaults where unset
     (also when the add-on was registered by a script and has no preferences entry)."""
-    addon = context.preferences.addons.get(ADDON)
-    prefs = getattr(addon, "preferences", None) if addon is not None else None
+    prefs = deps.preferences(context)
     interpreter = (prefs.interpreter.strip() if prefs is not None else "") or default_interpreter()
     workers = int(prefs.workers) if prefs is not None else 0
     if workers <= 0:
@@ -163,27 +141,31 @@ def check_active_job(wm: Optional[bpy.types.WindowManager] = None) -> tuple[Opti
     return st, ({"ERROR"}, f"training failed: {st.message}")
 
 
-def _redraw() -> None:
+def redraw_sidebars() -> None:
+    """Redraw the 3D viewports' sidebar regions only (where the panel is), not the viewports."""
     wm = bpy.context.window_manager
     for window in getattr(wm, "windows", []):
         screen = window.screen
         for area in (screen.areas if screen else []):
             if area.type == "VIEW_3D":
-                area.tag_redraw()
+                for region in area.regions:
+                    if region.type == "UI":
+                        region.tag_redraw()
 
 
 def _tick() -> Optional[float]:
-    """The panel's timer: poll through the operator (so the outcome is reported), redraw."""
+    """The panel's timer: poll the job, report its outcome where the user sees it (status bar,
+    Info log: :func:`.deps.report`; an operator called from here would keep its reports), redraw."""
     job = _active
     if job is None:
         return None
     try:
-        bpy.ops.hierneat.train_poll()
-    except RuntimeError:
-        pass                         # an ERROR report: it is in the window manager's reports already
+        st, outcome = check_active_job()
+        if outcome is not None:
+            deps.report(next(iter(outcome[0])), outcome[1])
     except Exception:
         traceback.print_exc()
-    _redraw()
+    redraw_sidebars()
     jobs.forget_finished()
     return jobs.POLL_SECONDS if _active is not None and not _active.status.finished else None
 
@@ -330,7 +312,7 @@ def _on_load_pre(*_args) -> None:
     _active = None
 
 
-CLASSES = (HIERNEAT_AP_preferences, HIERNEAT_PG_job, HIERNEAT_OT_train, HIERNEAT_OT_train_cancel,
+CLASSES = (HIERNEAT_PG_job, HIERNEAT_OT_train, HIERNEAT_OT_train_cancel,
            HIERNEAT_OT_train_poll)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
 

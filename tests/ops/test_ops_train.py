@@ -157,12 +157,26 @@ def test_a_failing_worker_reaches_the_report_and_the_panel(tmp_path):
 
 def test_a_worker_that_dies_without_an_event_is_reported_with_its_output(tmp_path, settings):
     fake = tmp_path / "fake_python"
-    fake.write_text("#!/bin/sh\necho 'ModuleNotFoundError: No module named mujoco' >&2\nexit 3\n")
+    ver = "%d.%d" % sys.version_info[:2]          # it passes the version check, then dies
+    fake.write_text(f"#!/bin/sh\ncase \"$*\" in *version_info*) echo {ver}; exit 0;; esac\n"
+                    "echo 'ModuleNotFoundError: No module named mujoco' >&2\nexit 3\n")
     fake.chmod(0o755)
     _humanoid()
     assert bpy.ops.hierneat.train(settings_path=settings, interpreter=str(fake), folder=str(tmp_path)) == {"FINISHED"}
     with pytest.raises(RuntimeError, match="exited with code 3: ModuleNotFoundError: No module named mujoco"):
         _poll_until_finished(timeout=30)
+
+
+def test_an_interpreter_of_another_python_version_is_refused_at_start(tmp_path, settings):
+    """Not numpy's "importing numpy from its source directory" from the worker: one line naming both versions."""
+    other = tmp_path / "python3.12"
+    other.write_text("#!/bin/sh\necho 3.12\n")
+    other.chmod(0o755)
+    _humanoid()
+    ver = "%d.%d" % sys.version_info[:2]
+    with pytest.raises(RuntimeError, match=rf"the training interpreter .*python3.12 is Python 3.12, Blender needs {ver}"):
+        bpy.ops.hierneat.train(settings_path=settings, interpreter=str(other), folder=str(tmp_path))
+    assert training.active_job() is None or training.active_job().status.finished
 
 
 def test_panel_defaults_are_the_trainers():

@@ -169,6 +169,39 @@ def default_interpreter(executable: str = sys.executable, prefix: str = sys.pref
     return ""
 
 
+_VERSIONS: dict = {}
+
+
+def interpreter_version(interpreter: str) -> str:
+    """``"3.11"``: the Python version of ``interpreter`` (asked once per file and modification time).
+    OSError naming the interpreter when it does not run."""
+    try:
+        key = (os.path.abspath(interpreter), os.stat(interpreter).st_mtime_ns)
+    except OSError as exc:
+        raise OSError(f"the training interpreter {interpreter!r} does not exist ({exc.strerror})") from None
+    if key not in _VERSIONS:
+        try:
+            run = subprocess.run([interpreter, "-I", "-S", "-c", "import sys; print('%d.%d' % sys.version_info[:2])"],
+                                 capture_output=True, text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise OSError(f"the training interpreter {interpreter!r} does not run: {exc}") from None
+        if run.returncode != 0 or not run.stdout.strip():
+            raise OSError(f"the training interpreter {interpreter!r} does not run Python "
+                          f"(exit code {run.returncode}: {run.stderr.strip()[-200:]})")
+        _VERSIONS[key] = run.stdout.strip()
+    return _VERSIONS[key]
+
+
+def check_interpreter(interpreter: str, expected: str = f"{sys.version_info.major}.{sys.version_info.minor}") -> None:
+    """OSError unless ``interpreter`` is Python ``expected`` (the version of this Python, whose
+    numpy, mujoco and neat-python the worker is given)."""
+    version = interpreter_version(interpreter)
+    if version != expected:
+        raise OSError(f"the training interpreter {interpreter} is Python {version}, Blender needs {expected} "
+                      f"(its modules are built for {expected}): choose a python{expected} in the add-on "
+                      f"preferences, or leave it empty")
+
+
 def import_paths() -> list[str]:
     """Folders the worker needs on PYTHONPATH: the one holding this package, then those of
     mujoco, neat and numpy as imported here (an extension's wheels live in Blender's
@@ -238,6 +271,7 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
         raise OSError("no Python interpreter found for the training worker; set one in the add-on preferences")
     if not os.path.isfile(interpreter):
         raise OSError(f"the training interpreter {interpreter!r} does not exist; fix it in the add-on preferences")
+    check_interpreter(interpreter)
     stages = request.stages()
     cmd = worker_command(interpreter, folder, request)
     log_path = os.path.join(folder, "worker.log")

@@ -76,10 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--export-rig", metavar="PATH", help="write the rig: .json RigSpec or .xml MJCF")
     g = ap.add_argument_group("training")
     g.add_argument("--train", action="store_true", help="evolve a controller")
-    g.add_argument("--modules", default="posing,standing,reaching", help="modules to evolve, in order")
-    g.add_argument("--population", type=int, default=100)
-    g.add_argument("--generations", type=int, default=0, help="per module; 0: the default budgets")
-    g.add_argument("--seed", type=int, default=1)
+    g.add_argument("--modules", help="modules to evolve, in order (default: --settings', else posing,standing,"
+                                     "reaching)")
+    g.add_argument("--population", type=int, help="default: --settings', else the trainer's (100)")
+    g.add_argument("--generations", type=int, default=0, help="per module; 0: the budgets of --settings or the "
+                                                              "trainer's")
+    g.add_argument("--seed", type=int, help="default: --settings', else 1")
     g.add_argument("--baseline", action="store_true", help="one network for the last module's task")
     g.add_argument("--workers", type=int, default=0, help="simulation threads (0: all cores but one)")
     g.add_argument("--settings", help="JSON of TrainSettings overrides")
@@ -213,19 +215,22 @@ def train(pkg, args) -> str:
     import bpy
 
     training = importlib.import_module(pkg.__name__ + ".ops.training")
+    jobs = importlib.import_module(pkg.__name__ + ".sim.training.jobs")
+    settings_path = os.path.abspath(args.settings) if args.settings else ""
+    try:   # the one request builder (as the CLI's and the panel's): options not given come from --settings
+        request = jobs.train_request(modules=args.modules, baseline=args.baseline or None,
+                                     population=args.population, generations=args.generations, seed=args.seed,
+                                     workers=args.workers, settings_path=settings_path)
+        settings = request.train_settings()
+    except ValueError as exc:
+        raise HeadlessError(f"training: {exc}") from None
     tr = bpy.context.scene.hierneat.training
-    mods = [m.strip() for m in args.modules.split(",") if m.strip()]
-    unknown = [m for m in mods if m not in ("posing", "standing", "reaching")]
-    if unknown or not mods:
-        raise HeadlessError(f"--modules: unknown module(s) {', '.join(unknown) or '(none given)'}; "
-                            f"use posing, standing, reaching")
     for m in ("posing", "standing", "reaching"):
-        setattr(tr, f"train_{m}", m in mods)
-    tr.mode = "BASELINE" if args.baseline else "HIERARCHICAL"
-    tr.population, tr.generations, tr.seed = args.population, args.generations, args.seed
-    call(bpy.ops.hierneat.train, "training", workers=max(0, args.workers), interpreter=args.interpreter,
-         settings_path=os.path.abspath(args.settings) if args.settings else "",
-         folder=os.path.abspath(args.jobs_dir) if args.jobs_dir else "")
+        setattr(tr, f"train_{m}", m in settings.modules)
+    tr.mode = "BASELINE" if settings.baseline else "HIERARCHICAL"
+    tr.population, tr.generations, tr.seed = settings.population, request.generations, settings.seed
+    call(bpy.ops.hierneat.train, "training", workers=request.workers, interpreter=args.interpreter,
+         settings_path=settings_path, folder=os.path.abspath(args.jobs_dir) if args.jobs_dir else "")
     job = training.active_job()
     print(f"training: worker pid {job.pid}, interpreter {job.command[0]}, job folder {job.folder}", flush=True)
     try:

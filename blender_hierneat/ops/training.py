@@ -220,11 +220,10 @@ class HIERNEAT_OT_train(bpy.types.Operator):
             if not modules:
                 raise ValueError("no module to evolve: tick posing, standing or reaching")
             interpreter, workers = job_preferences(context)
-            request = jobs.TrainRequest(
+            request = jobs.train_request(              # checks everything before anything starts
                 modules=modules, baseline=tr.mode == "BASELINE", population=tr.population,
                 generations=tr.generations, seed=tr.seed, workers=self.workers or workers,
                 settings_path=os.path.abspath(bpy.path.abspath(self.settings_path)) if self.settings_path else "")
-            request.stages()                              # the trainer's own checks, before anything starts
             spec, warnings = extract_rigspec(context, find_armature(context), import_options(context.scene.hierneat.rig))
             for w in warnings:
                 self.report({"WARNING"}, w)

@@ -139,36 +139,27 @@ def _positive_int(text: str) -> int:
 
 
 def cmd_train(args) -> int:
-    from .training.trainer import Cancelled, Trainer, TrainSettings, install_stop_handlers
+    from .training.trainer import Cancelled, Trainer, install_stop_handlers
     from .training.events import EventLog
+    from .training.jobs import train_request
 
     if args.address and args.backend != "ray":
         raise ValueError("--address needs --backend ray")
+    # everything is checked before anything is written: the rig, the options, the settings file, the checkpoint
     spec = _load_rig(args.rig)
+    request = train_request(modules=args.modules, baseline=args.baseline, population=args.population,
+                            generations=args.generations or 0, seed=args.seed, workers=args.workers,
+                            settings_path=args.settings or "")
+    settings = request.train_settings()
+    if args.resume and os.path.exists(os.path.join(args.resume, "checkpoint.json")):
+        trainer = Trainer.resume(spec, args.resume, expect=settings, workers=args.workers)
+        print(f"resuming from {args.resume}", file=sys.stderr)
+    else:
+        trainer = Trainer(spec, settings, workers=args.workers, checkpoint_dir=args.resume)
     events = EventLog(args.events, progress=None if not args.quiet else False)
+    trainer.events = events
     evaluator = None
     try:
-        if args.resume and os.path.exists(os.path.join(args.resume, "checkpoint.json")):
-            trainer = Trainer.resume(spec, args.resume, workers=args.workers, events=events)
-            print(f"resuming from {args.resume}", file=sys.stderr)
-        else:
-            settings = TrainSettings()
-            if args.settings:  # a file of overrides; flags given on the command line win over it
-                with open(args.settings, encoding="utf-8") as fh:
-                    settings = TrainSettings.from_dict({**settings.to_dict(), **json.load(fh)})
-            if args.seed is not None:
-                settings.seed = args.seed
-            if args.population is not None:
-                settings.population = args.population
-            if args.baseline:
-                settings.baseline = True
-            mods = _modules_arg(args.modules)
-            if mods:
-                settings.modules = mods
-            if args.generations:
-                settings.generations = {m: args.generations for m in settings.modules}
-            settings.validate()
-            trainer = Trainer(spec, settings, workers=args.workers, events=events, checkpoint_dir=args.resume)
         if args.backend == "ray":  # Ray is imported only here, never by the rest of the package
             from .training.ray_backend import RayBackendError, RayEvaluator
 
@@ -277,7 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rig")
     p.add_argument("--modules", help="comma-separated, in order (default posing,standing,reaching)")
     p.add_argument("--out", required=True, help="controller JSON to write")
-    p.add_argument("--baseline", action="store_true", help="evolve the last module's task from scratch in one network")
+    p.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=None,
+                   help="evolve the last module's task from scratch in one network (default: hierarchical)")
     p.add_argument("--seed", type=_seed_arg, help="default 1")
     p.add_argument("--population", type=_positive_int, help="default 100")
     p.add_argument("--generations", type=_positive_int, help="generations per module (default: posing 30, standing 50, reaching 80)")

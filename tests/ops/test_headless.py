@@ -71,7 +71,8 @@ def test_an_existing_blend_and_controller(tmp_path):
     (["--add-humanoid", "--export", "x.obj"], "must end in .glb or .fbx"),
     (["--blend", "missing.blend"], "--blend: no file"),
     (["--bake"], "the scene has no armature"),
-    (["--add-humanoid", "--train", "--modules", "walking"], "unknown module(s) walking"),
+    (["--add-humanoid", "--train", "--modules", "walking"], "training: unknown module 'walking'"),
+    (["--add-humanoid", "--train", "--population", "2"], "training: population must be an integer >= 4, got 2"),
     (["--add-humanoid", "--controller", "nope.json", "--bake"], "--controller: no file"),
 ])
 def test_failures_give_one_clear_line_and_a_nonzero_exit(tmp_path, args, message):
@@ -79,6 +80,25 @@ def test_failures_give_one_clear_line_and_a_nonzero_exit(tmp_path, args, message
     assert run.returncode == 1, run.stdout[-2000:] + run.stderr[-2000:]
     errors = [x for x in run.stderr.splitlines() if x.startswith("headless: error:")]
     assert len(errors) == 1 and message in errors[0], run.stderr[-2000:]
+
+
+def test_partial_settings_train_headless(tmp_path):
+    """The issue's partial settings file through headless.py: options not given come from it."""
+    import json
+
+    settings = tmp_path / "part.json"
+    settings.write_text(json.dumps({"tasks": {"posing": {"weights": {"rest_pose": 1.0}}}, "generations": {"posing": 1},
+                                    "population": 8, "modules": ["posing"], "final_candidates": 1,
+                                    "final_episodes": 1}))
+    run = headless("--add-humanoid", "--train", "--workers", 1, "--settings", settings, "--jobs-dir", tmp_path / "jobs",
+                   cwd=tmp_path)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert any(x.startswith("training: posing generation 1/1 best") for x in run.stdout.splitlines())
+    from blender_hierneat.sim.control.controller import Controller
+
+    [ctl] = list((tmp_path / "jobs").glob("*/controller.json"))
+    c = Controller.load(str(ctl))
+    assert c.module_names() == ["posing"] and c.training["population"] == 8
 
 
 def test_progress_lines_name_each_events_own_module():

@@ -137,22 +137,30 @@ def test_resume_continues_a_cancelled_job_to_the_end(tmp_path, settings):
         bpy.ops.hierneat.train(resume=str(tmp_path / "nothing"))
 
 
-def test_a_failing_worker_reaches_the_report_and_the_panel(tmp_path):
+def test_bad_settings_are_refused_before_a_worker_starts(tmp_path):
     _humanoid()
     bad = tmp_path / "bad_settings.json"
-    bad.write_text(json.dumps({"no_such_setting": 1}))
-    assert bpy.ops.hierneat.train(settings_path=str(bad), workers=1, folder=str(tmp_path)) == {"FINISHED"}
-    deadline = time.monotonic() + 60
-    with pytest.raises(RuntimeError, match="training failed: ValueError: unknown train setting.*no_such_setting"):
-        while time.monotonic() < deadline:
-            bpy.ops.hierneat.train_poll()
-            time.sleep(0.2)
-    state = bpy.context.window_manager.hierneat_job
-    assert state.state == "FAILED" and "no_such_setting" in state.message and state.controller == ""
-    log = []
-    panel.draw_training(RecordingLayout(log), bpy.context)
-    assert any("no_such_setting" in x[1] for x in log if x[0] == "label")
-    assert process_gone(training.active_job().pid)
+    bad.write_text(json.dumps({"tasks": {"posing": {"weights": {"rest_pos": 1.0}}}}))
+    with pytest.raises(RuntimeError, match=r"bad_settings\.json: tasks\.posing\.weights\.rest_pos: unknown key"):
+        bpy.ops.hierneat.train(settings_path=str(bad), workers=1, folder=str(tmp_path / "jobs"))
+    assert not (tmp_path / "jobs").exists()          # no job folder, no worker
+    assert training.active_job() is None or training.active_job().status.finished
+
+
+def test_partial_settings_reach_the_panels_job(tmp_path):
+    """The issue's two partial files: the panel's request merges them as the CLI does (its stages)."""
+    _humanoid(modules=("posing", "standing"), generations=0)
+    part = tmp_path / "part.json"
+    part.write_text(json.dumps({"generations": {"posing": 5}, "tasks": {"posing": {"weights": {"rest_pose": 1.0}}}}))
+    assert bpy.ops.hierneat.train(settings_path=str(part), workers=1, folder=str(tmp_path)) == {"FINISHED"}
+    job = training.active_job()
+    try:
+        assert job.stages == [("posing", 5), ("standing", 50)]
+        assert "--settings" in job.command and str(part) in job.command
+    finally:
+        jobs.cancel_job(job)
+        job.process.wait(60)
+    assert process_gone(job.pid)
 
 
 def test_a_worker_that_dies_without_an_event_is_reported_with_its_output(tmp_path, settings):
@@ -184,10 +192,10 @@ def test_panel_defaults_are_the_trainers():
 
     tr = bpy.context.scene.hierneat.training
     default = TrainSettings()
-    assert tr.population == default.population == jobs.TrainRequest(modules=["posing"]).population
+    assert tr.population == default.population == jobs.train_request().train_settings().population
     assert (tr.seed, tr.mode, tr.generations) == (default.seed, "HIERARCHICAL", 0)
     assert tr.modules() == default.modules
-    assert jobs.TrainRequest(modules=list(default.modules)).stages() == default.stages()
+    assert jobs.train_request(modules=list(default.modules)).stages() == default.stages()
 
 
 def test_start_errors_are_reported_at_once(tmp_path, settings):

@@ -40,33 +40,78 @@ JOB_FORMAT = "hierneat-job/1"
 
 @dataclass
 class TrainRequest:
-    """What to train: the training CLI's options (see ``python -m blender_hierneat.sim train --help``)."""
+    """What to train, as the CLI, the panel and headless.py ask for it (build it with
+    :func:`train_request`). ``None`` / ``0``: not given, so the settings file's value (or the
+    default) holds; given values win over the settings file."""
 
-    modules: list
-    baseline: bool = False
-    population: int = 100
-    generations: int = 0            # per module; 0: the trainer's per-module budgets
-    seed: int = 1
-    workers: int = 0                # simulation threads; 0: all cores
+    modules: Optional[list] = None
+    baseline: Optional[bool] = None
+    population: Optional[int] = None
+    generations: int = 0            # per module; 0: the settings' per-module budgets
+    seed: Optional[int] = None
+    workers: int = 0                # simulation threads; 0: all cores (not a setting: no effect on the result)
     settings_path: str = ""         # optional JSON of TrainSettings overrides (--settings)
+
+    def train_settings(self):
+        """The TrainSettings of this request: defaults <- the settings file <- the given options,
+        through the one merge (:func:`.settings.merge_settings`). Raises SettingsError."""
+        from ..physics.tasks import TASKS
+        from .settings import load_settings_file, merge_settings
+
+        settings = None
+        if self.settings_path:
+            settings = merge_settings(load_settings_file(self.settings_path), source=self.settings_path)
+        options: dict = {}
+        for name in ("modules", "baseline", "population", "seed"):
+            if getattr(self, name) is not None:
+                options[name] = getattr(self, name)
+        if self.generations:
+            modules = self.modules or (settings.modules if settings else None) or merge_settings({}).modules
+            options["generations"] = {m: self.generations for m in modules if m in TASKS}
+        return merge_settings(options, settings, source="") if options or settings is None else settings
 
     def stages(self) -> list[tuple[str, int]]:
         """(module or ``baseline_<module>``, generations) in training order, as the trainer runs them."""
-        from .trainer import TrainSettings
+        return self.train_settings().stages()
 
-        s = TrainSettings(modules=list(self.modules), baseline=self.baseline, seed=self.seed,
-                          population=self.population)
-        if self.settings_path:
-            import json
+    def to_dict(self) -> dict:
+        from dataclasses import asdict
 
-            with open(self.settings_path, encoding="utf-8") as fh:
-                over = json.load(fh)
-            if isinstance(over, dict) and isinstance(over.get("generations"), dict):
-                s.generations = {**s.generations, **over["generations"]}
-        if self.generations:
-            s.generations = {m: self.generations for m in s.modules}
-        s.validate()
-        return s.stages()
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d) -> "TrainRequest":
+        """A request as :meth:`to_dict` wrote it (job.json), checked by :func:`train_request`."""
+        if not isinstance(d, dict):
+            raise ValueError("a train request must be an object")
+        extra = sorted(set(d) - set(cls.__dataclass_fields__))
+        if extra:
+            raise ValueError(f"unknown train request field(s): {', '.join(extra)}")
+        return train_request(**d)
+
+
+def train_request(*, modules=None, baseline=None, population=None, generations=0, seed=None, workers=0,
+                  settings_path="") -> TrainRequest:
+    """The one TrainRequest builder (CLI, panel, headless.py, job.json): ``modules`` a list or a
+    comma-separated string; checks every option and resolves the settings once, so a bad
+    option or settings file is a ValueError (one line naming it) before anything starts."""
+    if isinstance(modules, str):
+        modules = [m.strip() for m in modules.split(",") if m.strip()]
+        if not modules:
+            raise ValueError("modules: none given (use posing, standing, reaching)")
+    if modules is not None:
+        if not isinstance(modules, (list, tuple)) or not all(isinstance(m, str) for m in modules):
+            raise ValueError(f"modules must be a list of names, got {modules!r}")
+        modules = list(modules)
+    for name, v in (("generations", generations), ("workers", workers)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ValueError(f"{name} must be a whole number >= 0, got {v!r}")
+    if not isinstance(settings_path, str):
+        raise ValueError(f"settings_path must be a file name, got {settings_path!r}")
+    request = TrainRequest(modules=modules, baseline=baseline, population=population, generations=generations,
+                           seed=seed, workers=workers, settings_path=settings_path)
+    request.train_settings()
+    return request
 
 
 @dataclass
@@ -231,16 +276,19 @@ def worker_command(interpreter: str, job_folder: str, request: TrainRequest) -> 
     """The training CLI's command line for a job folder."""
     cmd = [interpreter, "-m", WORKER_MODULE, "train",
            "--rig", os.path.join(job_folder, "rig.json"),
-           "--modules", ",".join(request.modules),
            "--out", os.path.join(job_folder, "controller.json"),
-           "--seed", str(int(request.seed)),
-           "--population", str(int(request.population)),
            "--workers", str(int(request.workers)),
            "--events", os.path.join(job_folder, "events.jsonl"),
            "--resume", os.path.join(job_folder, "ck"),
            "--watch-stdin", "--quiet"]
-    if request.baseline:
-        cmd.append("--baseline")
+    if request.modules is not None:
+        cmd += ["--modules", ",".join(request.modules)]
+    if request.seed is not None:
+        cmd += ["--seed", str(int(request.seed))]
+    if request.population is not None:
+        cmd += ["--population", str(int(request.population))]
+    if request.baseline is not None:
+        cmd.append("--baseline" if request.baseline else "--no-baseline")
     if request.generations:
         cmd += ["--generations", str(int(request.generations))]
     if request.settings_path:
@@ -278,11 +326,10 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
     request_path = os.path.join(folder, "job.json")
     if not os.path.exists(request_path):           # what resume_job starts again
         import json
-        from dataclasses import asdict
 
         from ..rig.spec import atomic_write_text
 
-        atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": asdict(request)}, indent=1))
+        atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": request.to_dict()}, indent=1))
     kw: dict = {}
     if _WINDOWS:
         kw["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
@@ -320,7 +367,7 @@ def resume_job(folder: str, interpreter: str, workers: Optional[int] = None,
         data = json.load(fh)
     if not isinstance(data, dict) or data.get("format") != JOB_FORMAT:
         raise ValueError(f"{folder}/job.json is not a {JOB_FORMAT} file")
-    request = TrainRequest(**data["request"])
+    request = TrainRequest.from_dict(data.get("request"))
     if workers is not None:
         request.workers = workers
     job = start_job(folder, request, interpreter, paths)

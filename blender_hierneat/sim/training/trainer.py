@@ -16,14 +16,12 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import os
 import signal
 import sys
 import threading
 import time
 from fnmatch import fnmatch
-from dataclasses import asdict, dataclass, field
 from typing import Optional, Sequence
 
 import numpy as np
@@ -36,125 +34,16 @@ from .events import EventLog
 from ..physics.layout import make_layout
 from ..physics.mjcf import SimSettings, build_mjcf, compile_model
 from ..neat.evolution import Evolution
-from ..neat.genome import ControllerError, NeatSettings, make_neat_config
+from ..neat.genome import ControllerError, make_neat_config
 from ..neat.serial import genome_from_dict, genome_to_dict, loads_strict
 from ..neat.network import compile_networks
-from ..rig.spec import RigSpec, atomic_write_text
-from ..physics.tasks import TASKS, TaskSettings, default_task, fitness_max, make_schedule, match_dofs
+from ..rig.spec import RigSpec, atomic_write_text, load_json_file
+from ..physics.tasks import TaskSettings, fitness_max, make_schedule, match_dofs
+from .settings import MAX_SEED, MODULE_NEAT, TRAINING_NEAT, SettingsError, TrainSettings  # noqa: F401 (API)
+from .settings import settings_differences
 
 CHECKPOINT_FORMAT = "hierneat-checkpoint/1"
-MAX_SEED = 2 ** 31 - 1
-
-
-# NEAT settings that suit joint-target control (measured, see README): start
-# from small weights near "hold the rest pose", sparse inputs, gentle mutation.
-TRAINING_NEAT = {
-    "weight_init_stdev": 0.1, "weight_mutate_rate": 0.03, "weight_mutate_power": 0.3, "weight_replace_rate": 0.0,
-    "bias_init_stdev": 0.1, "bias_mutate_rate": 0.1, "bias_mutate_power": 0.2,
-    "conn_add_prob": 0.1, "node_add_prob": 0.02,
-    "conn_delete_prob": 0.0, "node_delete_prob": 0.01,   # deleting a seed connection stranded a joint (measured)
-    "enabled_mutate_rate": 0.0,   # random disabling (and crossover's bias to keep it) switched off 85% of the seeds
-    "initial_connection": "partial_direct 0.02",
-}
-
-
-# Per module, on top of TRAINING_NEAT. Standing's ~270 seed connections: letting a few
-# be switched off (as NEAT does) kept far more of its offspring upright (measured: mean
-# fitness ~1000 vs ~350 of 1600 after 30 generations).
-MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01}}
-
-
-@dataclass
-class TrainSettings:
-    """Everything a run depends on. Same settings + same seed -> same controller."""
-
-    modules: list = field(default_factory=lambda: ["posing", "standing", "reaching"])
-    baseline: bool = False
-    seed: int = 1
-    population: int = 100
-    generations: dict = field(default_factory=lambda: {"posing": 30, "standing": 50, "reaching": 80})
-    episodes: int = 1                 # episodes per individual per generation (averaged)
-    final_candidates: int = 8         # top genomes re-evaluated at the end of a module
-    final_episodes: int = 6           # held-out episodes for that choice
-    seed_connections: bool = True     # new genomes start with their task's seed connections (weight 0)
-    neat: dict = field(default_factory=lambda: dict(TRAINING_NEAT))   # NeatSettings overrides
-    module_neat: dict = field(default_factory=lambda: {k: dict(v) for k, v in MODULE_NEAT.items()})  # per module
-    tasks: dict = field(default_factory=dict)       # task name -> TaskSettings dict (overrides defaults)
-    # Stop at the behaviour targets: every `check_every` generations (and at the budget, which is
-    # then a cap) the module's choice (as at the end of a module) is measured on `validation_trials`
-    # episodes whose seeds no selection uses; the module stops as soon as it meets its target.
-    stop_at_targets: bool = True
-    check_every: int = 5
-    validation_trials: int = 20
-    targets: dict = field(default_factory=dict)     # overrides of playback.DEFAULT_TARGETS
-
-    def validate(self) -> None:
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not (0 <= self.seed <= MAX_SEED):
-            raise ValueError(f"seed must be an integer in 0..{MAX_SEED}, got {self.seed!r}")
-        if not self.modules:
-            raise ValueError("no modules to train")
-        for m in self.modules:
-            if m not in TASKS:
-                raise ValueError(f"unknown module {m!r}; modules are {', '.join(TASKS)}")
-        if len(set(self.modules)) != len(self.modules):
-            raise ValueError("a module is listed twice")
-        if not (isinstance(self.population, int) and self.population >= 4):
-            raise ValueError(f"population must be an integer >= 4, got {self.population!r}")
-        for m in self.modules:
-            g = self.generations.get(m)
-            if not (isinstance(g, int) and g >= 1):
-                raise ValueError(f"generations for {m} must be an integer >= 1, got {g!r}")
-        if self.episodes < 1 or self.final_episodes < 1 or self.final_candidates < 1:
-            raise ValueError("episodes, final_episodes and final_candidates must be >= 1")
-        for name in ("check_every", "validation_trials"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if not isinstance(self.stop_at_targets, bool):
-            raise ValueError(f"stop_at_targets must be true or false, got {self.stop_at_targets!r}")
-        unknown = sorted(set(self.targets) - set(DEFAULT_TARGETS))
-        if unknown:
-            raise ValueError(f"unknown target(s): {', '.join(unknown)}; targets are {', '.join(DEFAULT_TARGETS)}")
-        for k, v in self.targets.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"target {k} must be a number >= 0, got {v!r}")
-
-    def task(self, name: str) -> TaskSettings:
-        if name in self.tasks:
-            return TaskSettings.from_dict(self.tasks[name])
-        return default_task(name)
-
-    def neat_settings(self, stage: Optional[str] = None) -> NeatSettings:
-        """The NEAT settings of a stage (module): defaults, then ``neat``, then ``module_neat[stage]``."""
-        d = dict(self.neat)
-        if stage is not None:
-            d.update(self.module_neat.get(stage[len("baseline_"):] if stage.startswith("baseline_") else stage, {}))
-        d["pop_size"] = self.population
-        return NeatSettings.from_dict({**NeatSettings().to_dict(), **d})
-
-    def stages(self) -> list[tuple[str, int]]:
-        """(module name, generations) in training order."""
-        if self.baseline:
-            final = self.modules[-1]
-            return [(f"baseline_{final}", sum(self.generations[m] for m in self.modules))]
-        return [(m, self.generations[m]) for m in self.modules]
-
-    def stage_task(self, stage: str) -> TaskSettings:
-        return self.task(stage[len("baseline_"):] if stage.startswith("baseline_") else stage)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "TrainSettings":
-        if not isinstance(d, dict):
-            raise ValueError("train settings must be an object")
-        extra = sorted(set(d) - set(cls.__dataclass_fields__))
-        if extra:
-            raise ValueError(f"unknown train setting(s): {', '.join(extra)}")
-        s = cls(**d)
-        s.validate()
-        return s
+MAX_CHECKPOINT_BYTES = 512 * 1024 * 1024
 
 
 def derive_seed(*parts) -> int:
@@ -399,34 +288,59 @@ class Trainer:
         return path
 
     @classmethod
-    def resume(cls, spec: RigSpec, checkpoint_dir: str, **kw) -> "Trainer":
+    def resume(cls, spec: RigSpec, checkpoint_dir: str, *, expect: Optional[TrainSettings] = None,
+               **kw) -> "Trainer":
+        """The trainer of ``checkpoint_dir/checkpoint.json``, ready to continue.
+
+        ``expect``: the settings this run was asked for; if they differ from the
+        checkpoint's, a SettingsError names each difference (checkpoint vs now) and
+        nothing is resumed. A damaged or foreign checkpoint is a ControllerError, never
+        a silent fresh start."""
         path = os.path.join(checkpoint_dir, "checkpoint.json")
-        try:
-            with open(path, encoding="utf-8") as fh:
-                text = fh.read()
-        except OSError as exc:
-            raise ControllerError(f"cannot read checkpoint {path!r}: {exc.strerror}") from None
-        d = loads_strict(text)
+        d = load_json_file(path, "checkpoint", MAX_CHECKPOINT_BYTES, ControllerError, loads_strict)
         if not isinstance(d, dict) or d.get("format") != CHECKPOINT_FORMAT:
-            raise ControllerError(f"{path}: not a {CHECKPOINT_FORMAT} file")
+            found = d.get("format") if isinstance(d, dict) else None
+            raise ControllerError(f"{path}: not a {CHECKPOINT_FORMAT} file (format {found!r})")
         if d.get("rig_sha256") != spec.content_hash():
             raise ControllerError(f"{path}: the checkpoint was made with a different rig")
-        settings = TrainSettings.from_dict(d["settings"])
-        t = cls(spec, settings, checkpoint_dir=checkpoint_dir, sim=SimSettings.from_dict(d["sim"]), **kw)
+        try:
+            settings = TrainSettings.from_dict(d["settings"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ControllerError(f"{path}: damaged checkpoint: settings: {exc}") from None
+        if expect is not None:
+            diffs = settings_differences(settings, expect)
+            if diffs:
+                raise SettingsError(f"{path}: this checkpoint was made with other settings (checkpoint vs now): "
+                                    f"{'; '.join(diffs)}; give the same settings, or another --resume folder")
+        try:
+            t = cls(spec, settings, checkpoint_dir=checkpoint_dir, sim=SimSettings.from_dict(d["sim"]), **kw)
+            t._restore(d)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+            what = f"missing {exc}" if isinstance(exc, KeyError) else str(exc)
+            raise ControllerError(f"{path}: damaged checkpoint: {what}") from None
+        return t
+
+    def _restore(self, d: dict) -> None:
+        """Frozen modules, stage, history, population and final pool from a checkpoint dict."""
+        settings = self.settings
         for m in d["frozen"]:
             task = TaskSettings.from_dict(m["task"])
             neat_settings = settings.neat_settings(m["name"])
-            config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, neat_settings)
-            t.frozen.append(Module(name=m["name"], task=task, genome=genome_from_dict(m["genome"], config),
-                                   inputs=m["inputs"], neat=neat_settings, history=m.get("history", [])))
-        t.stage_index = int(d["stage_index"])
-        t.history = list(d.get("history", []))
+            config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, neat_settings)
+            self.frozen.append(Module(name=m["name"], task=task, genome=genome_from_dict(m["genome"], config),
+                                      inputs=m["inputs"], neat=neat_settings, history=m.get("history", [])))
+        stage_index = d["stage_index"]
+        if isinstance(stage_index, bool) or not isinstance(stage_index, int) or \
+                not 0 <= stage_index <= len(settings.stages()) or len(self.frozen) != stage_index:
+            raise ValueError(f"stage_index {stage_index!r} does not fit its {len(self.frozen)} frozen module(s)")
+        self.stage_index = stage_index
+        self.history = list(d.get("history", []))
+        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, settings.neat_settings())
         if d.get("evolution") is not None:
-            stage = settings.stages()[t.stage_index][0]
-            config = make_neat_config(t.layout.n_inputs, t.layout.n_outputs, settings.neat_settings(stage))
-            t.evolution = Evolution.from_dict(d["evolution"], config)
-        t.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
-        return t
+            stage = settings.stages()[self.stage_index][0]
+            config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, settings.neat_settings(stage))
+            self.evolution = Evolution.from_dict(d["evolution"], config)
+        self.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
 
 
 def local_fitness(owner, frozen: Sequence[Module], genomes: list, task: TaskSettings, seeds: Sequence[int],

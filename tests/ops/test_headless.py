@@ -89,7 +89,7 @@ def test_partial_settings_train_headless(tmp_path):
     settings = tmp_path / "part.json"
     settings.write_text(json.dumps({"tasks": {"posing": {"weights": {"rest_pose": 1.0}}}, "generations": {"posing": 1},
                                     "population": 8, "modules": ["posing"], "final_candidates": 1,
-                                    "final_episodes": 1}))
+                                    "final_episodes": 1, "stop_at_targets": False}))
     run = headless("--add-humanoid", "--train", "--workers", 1, "--settings", settings, "--jobs-dir", tmp_path / "jobs",
                    cwd=tmp_path)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]

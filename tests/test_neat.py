@@ -16,8 +16,9 @@ from neat.reporting import ReporterSet
 
 from blender_hierneat.sim.neat import (
     ACTIVATIONS, OUTPUT_NODE_ATTRIBUTES, ControllerError, Evolution, FastGenome, HierGenome,
-    HierReproduction, NeatSettings, compile_networks, dumps_strict, genome_from_dict,
-    genome_to_dict, loads_strict, make_neat_config, pin_output_nodes, validate_seed)
+    HierReproduction, NeatSettings, compile_networks, genome_from_dict,
+    genome_to_dict, make_neat_config, pin_output_nodes, validate_seed)
+from blender_hierneat.sim.util.jsonio import dumps_strict, strict_json_loads
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -208,7 +209,7 @@ def test_genome_json_round_trip(evolved):
     for g in genomes:
         d = genome_to_dict(g, cfg)
         text = dumps_strict(d)
-        back = genome_from_dict(loads_strict(text), cfg)
+        back = genome_from_dict(strict_json_loads(text, "genome", ControllerError), cfg)
         assert genome_to_dict(back, cfg) == d
         assert list(back.connections) == list(g.connections)   # gene order kept
         assert type(back) is type(g)
@@ -247,9 +248,9 @@ def _add_conn(a, b, enabled=True):
 
 @pytest.mark.parametrize("edit,message", [
     (_mut(("connections", 0, "weight"), float("nan")), "connection -1->4 weight"),
-    (_mut(("connections", 0, "weight"), float("inf")), "not a finite"),
-    (_mut(("connections", 0, "weight"), "0.5"), "expected a number"),
-    (_mut(("connections", 0, "weight"), True), "expected a number"),
+    (_mut(("connections", 0, "weight"), float("inf")), "must be finite"),
+    (_mut(("connections", 0, "weight"), "0.5"), "must be a number"),
+    (_mut(("connections", 0, "weight"), True), "must be a number"),
     (_mut(("nodes", 1, "bias"), None), "node 4 bias"),
     (_mut(("nodes", 1, "activation"), "swish"), "node 4: unknown activation"),
     (_mut(("nodes", 1, "aggregation"), "avg"), "unknown aggregation"),
@@ -287,9 +288,9 @@ def test_genome_from_dict_size_limit_and_strict_json():
         genome_from_dict(_base_dict(), cfg, max_genes=5)
     text = json.dumps(_base_dict()).replace('"weight": 0.5', '"weight": NaN', 1)
     with pytest.raises(ControllerError, match="NaN"):
-        loads_strict(text)
+        strict_json_loads(text, "genome", ControllerError)
     with pytest.raises(ControllerError, match="Infinity"):
-        loads_strict('{"a": -Infinity}')
+        strict_json_loads('{"a": -Infinity}', "genome", ControllerError)
     with pytest.raises(ValueError):
         dumps_strict({"a": float("nan")})
 

@@ -15,7 +15,8 @@ import bpy
 from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
-from ..sim.rig.spec import ROLE_NAMES, RigError, RigSpec, atomic_write_text
+from ..sim.rig.spec import ROLE_NAMES, RigError, RigSpec
+from ..sim.util.jsonio import atomic_write_text
 from ..sim.rig.files import DEFAULT_RIG, find_rig
 from ..sim.control.trajectory import Trajectory, TrajectoryError
 from ..sim.neat.genome import ControllerError

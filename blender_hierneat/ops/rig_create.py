@@ -25,7 +25,7 @@ from mathutils import Matrix
 from ..sim.rig.armature import BoneMeta, DofMeta, RigMeta
 from ..sim.rig.bone_names import classify_bone
 from ..sim.rig.spec import Body, Collider, RigSpec
-from ..sim.rig.build import quat_mul, quat_to_mat
+from ..sim.util.geometry import forward_kinematics, quat_to_mat
 
 BONE_META_KEY = "hierneat"
 RIG_META_KEY = "hierneat_rig"
@@ -34,20 +34,13 @@ _AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 def world_frames(spec: RigSpec) -> dict[str, np.ndarray]:
     """Rest frames of every body in world space, as 4x4 matrices."""
+    xpos, xquat = forward_kinematics(spec.bodies)
     out: dict[str, np.ndarray] = {}
-    quats: dict[str, np.ndarray] = {}
-    for body in spec.bodies:
-        if body.parent is None:
-            q = np.asarray(body.quat, float)
-            pos = np.asarray(body.pos, float)
-        else:
-            pq, pm = quats[body.parent], out[body.parent]
-            q = quat_mul(pq, body.quat)
-            pos = pm[:3, 3] + pm[:3, :3] @ np.asarray(body.pos, float)
+    for body, pos, q in zip(spec.bodies, xpos, xquat):
         m = np.eye(4)
         m[:3, :3] = quat_to_mat(q)
         m[:3, 3] = pos
-        out[body.name], quats[body.name] = m, q
+        out[body.name] = m
     return out
 
 

@@ -23,7 +23,7 @@ def _load_rig(path: Optional[str]):
 
 def cmd_mjcf(args) -> int:
     from .physics.mjcf import SimSettings, build_mjcf
-    from .rig.spec import atomic_write_text
+    from .util.jsonio import atomic_write_text
 
     spec = _load_rig(args.rig)
     xml = build_mjcf(spec, SimSettings(), with_meshes=not args.no_meshes)
@@ -64,7 +64,7 @@ def cmd_demo(args) -> int:
     from .physics.mjcf import SimSettings, build_mjcf, compile_model
     from .control.playback import evaluate_controller
     from .training.plot import plot_runs
-    from .rig.spec import atomic_write_text
+    from .util.jsonio import atomic_write_text
     from .physics.pd_check import rest_pose_stand
     from .training.trainer import Trainer, TrainSettings
 
@@ -210,7 +210,7 @@ def cmd_evaluate(args) -> int:
     text = json.dumps(out)
     print(text)
     if args.out:
-        from .rig.spec import atomic_write_text
+        from .util.jsonio import atomic_write_text
 
         atomic_write_text(args.out, json.dumps(out, indent=1) + "\n")
     return 0

@@ -14,7 +14,7 @@ from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 from blender_hierneat.ops.bake import bake_trajectory  # noqa: E402
 from blender_hierneat.ops.rig_extract import extract_rigspec  # noqa: E402
 from blender_hierneat.sim.rig.spec import RigSpec  # noqa: E402
-from blender_hierneat.sim.rig.build import quat_to_mat  # noqa: E402
+from blender_hierneat.sim.util.geometry import quat_to_mat  # noqa: E402
 from blender_hierneat.sim.control.trajectory import (Trajectory, TrajectoryBody, states_from_trajectory,  # noqa: E402
                                              make_continuous)
 

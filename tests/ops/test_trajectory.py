@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from blender_hierneat.sim.rig.spec import RigSpec
-from blender_hierneat.sim.rig.build import quat_mul
+from blender_hierneat.sim.util.geometry import quat_mul
 from blender_hierneat.sim.control.trajectory import (TRAJECTORY_FORMAT, Trajectory, TrajectoryBody, TrajectoryError,
                                              make_continuous, states_from_trajectory, trajectory_from_states)
 

@@ -19,8 +19,9 @@ from typing import Optional, Sequence
 from ..physics.layout import CONTROL_INPUTS, Layout, make_layout
 from ..physics.mjcf import CompiledModel, SimSettings, build_mjcf, compile_model
 from ..neat.genome import ControllerError, NeatSettings, make_neat_config
-from ..neat.serial import genome_from_dict, genome_to_dict, loads_strict
-from ..rig.spec import RigError, RigSpec, atomic_write_text, load_json_file
+from ..neat.serial import genome_from_dict, genome_to_dict
+from ..rig.spec import RigError, RigSpec
+from ..util.jsonio import atomic_write_text, load_json_file, strict_json_loads
 from ..physics.tasks import TaskSettings
 
 CONTROLLER_FORMAT = "hierneat-controller/1"
@@ -109,7 +110,7 @@ class Controller:
 
     @classmethod
     def from_json(cls, text: str) -> "Controller":
-        return cls.from_dict(loads_strict(text, max_chars=MAX_CONTROLLER_BYTES))
+        return cls.from_dict(strict_json_loads(text, "controller", ControllerError, max_chars=MAX_CONTROLLER_BYTES))
 
     @classmethod
     def from_dict(cls, d) -> "Controller":

@@ -3,7 +3,7 @@
 What the simulation hands to Blender's bake (and to plots): per frame, the
 root body's world displacement and every body's pose-bone rotation.
 
-Conventions (those of :mod:`.rig`): metres, Z up, quaternions ``(w, x, y, z)``.
+Conventions (those of :mod:`..rig.spec`): metres, Z up, quaternions ``(w, x, y, z)``.
 
 - ``root_translation`` ``(F, 3)``: world-space displacement of the root body's
   origin (the root bone's head) from its rest position, in metres.
@@ -30,8 +30,9 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from ..rig.spec import RigError, RigSpec, atomic_write_text, load_json_file, strict_json_loads
-from ..rig.build import quat_mul, quat_to_mat
+from ..rig.spec import RigSpec
+from ..util.jsonio import HierneatError, atomic_write_text, load_json_file, strict_json_loads
+from ..util.geometry import forward_kinematics, quat_conj_rows, quat_mul_rows
 
 TRAJECTORY_FORMAT = "hierneat-trajectory/1"
 MAX_TRAJECTORY_BYTES = 512 * 1024 * 1024
@@ -39,7 +40,7 @@ EVENT_TYPES = ("push", "fsm")
 QUAT_NORM_TOLERANCE = 1e-3
 
 
-class TrajectoryError(ValueError):
+class TrajectoryError(HierneatError):
     """A trajectory that cannot be used; the message names the field and the problem."""
 
 
@@ -104,13 +105,7 @@ class Trajectory:
 
     @classmethod
     def from_json(cls, text: str) -> "Trajectory":
-        if len(text) > MAX_TRAJECTORY_BYTES:
-            raise TrajectoryError(f"trajectory is larger than {MAX_TRAJECTORY_BYTES} bytes")
-        try:
-            data = strict_json_loads(text, what="trajectory")
-        except RigError as exc:
-            raise TrajectoryError(str(exc)) from None
-        return _parse(data)
+        return _parse(strict_json_loads(text, "trajectory", TrajectoryError, max_chars=MAX_TRAJECTORY_BYTES))
 
     @classmethod
     def load(cls, path: str) -> "Trajectory":
@@ -249,18 +244,6 @@ def make_continuous(q: np.ndarray) -> np.ndarray:
     return q
 
 
-def _quat_mul_batch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise Hamilton product of (N, 4) arrays (same formula as rig_build.quat_mul)."""
-    w1, x1, y1, z1 = a[:, 0], a[:, 1], a[:, 2], a[:, 3]
-    w2, x2, y2, z2 = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
-    return np.stack([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ], axis=1)
-
-
 def trajectory_from_states(spec: RigSpec, xpos: np.ndarray, xquat: np.ndarray, fps: float,
                            events: Sequence[dict] = ()) -> Trajectory:
     """A Trajectory from simulated body world poses.
@@ -297,9 +280,8 @@ def trajectory_from_states(spec: RigSpec, xpos: np.ndarray, xquat: np.ndarray, f
             rest_world = np.broadcast_to(rest_rel, (frames, 4))
         else:
             parent_world = xquat[:, index[body.parent]]
-            rest_world = _quat_mul_batch(parent_world, np.broadcast_to(rest_rel, (frames, 4)))
-        conj = rest_world * np.array([1.0, -1.0, -1.0, -1.0])  # quat_conj, row-wise
-        q_pose = _quat_mul_batch(conj, xquat[:, i])
+            rest_world = quat_mul_rows(parent_world, np.broadcast_to(rest_rel, (frames, 4)))
+        q_pose = quat_mul_rows(quat_conj_rows(rest_world), xquat[:, i])
         q_pose /= np.linalg.norm(q_pose, axis=1, keepdims=True)
         if len(q_pose) and q_pose[0, 0] < 0:
             q_pose = -q_pose
@@ -320,15 +302,7 @@ def states_from_trajectory(spec: RigSpec, traj: Trajectory) -> tuple[np.ndarray,
     n = len(spec.bodies)
     xpos = np.zeros((frames, n, 3))
     xquat = np.zeros((frames, n, 4))
-    index = {b.name: i for i, b in enumerate(spec.bodies)}
     for f in range(frames):
-        for i, body in enumerate(spec.bodies):
-            q_pose = traj.rotations[body.bone][f]
-            if body.parent is None:
-                xquat[f, i] = quat_mul(body.quat, q_pose)
-                xpos[f, i] = np.asarray(body.pos) + traj.root_translation[f]
-            else:
-                p = index[body.parent]
-                xquat[f, i] = quat_mul(quat_mul(xquat[f, p], body.quat), q_pose)
-                xpos[f, i] = xpos[f, p] + quat_to_mat(xquat[f, p]) @ np.asarray(body.pos)
+        pose = [traj.rotations[body.bone][f] for body in spec.bodies]
+        xpos[f], xquat[f] = forward_kinematics(spec.bodies, pose, traj.root_translation[f])
     return xpos, xquat

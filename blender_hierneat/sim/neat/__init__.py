@@ -1,9 +1,9 @@
 """NEAT on neat-python for the module hierarchy: one import point for its parts.
 
-- genome:      NeatSettings, make_neat_config, genome/reproduction classes
-- serial:        genome <-> JSON dicts with validation, strict JSON helpers
-- evolution: Evolution (one population per module, exact JSON resume)
-- network:        compile_networks -> BatchedNet (batched, bitwise-reproducible)
+- genome:     NeatSettings, make_neat_config, genome/reproduction classes
+- serial:     genome <-> JSON dicts with validation (strict JSON text: sim/util/jsonio.py)
+- evolution:  Evolution (one population per module, exact JSON resume)
+- network:    compile_networks -> BatchedNet (batched, bitwise-reproducible)
 """
 from .genome import *  # noqa: F401,F403
 from .genome import __all__ as _genome_all

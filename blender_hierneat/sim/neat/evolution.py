@@ -30,7 +30,8 @@ from neat.reporting import ReporterSet
 from neat.species import Species
 
 from .genome import ControllerError, HierReproduction, NeatSettings
-from .serial import dumps_strict, genome_from_dict, genome_to_dict, loads_strict
+from ..util.jsonio import dumps_strict, finite, is_int, strict_json_loads
+from .serial import genome_from_dict, genome_to_dict
 
 __all__ = ["Evolution", "STATE_FORMAT", "validate_seed"]
 
@@ -54,16 +55,8 @@ def _peek(counter):
     return nxt, count(nxt)
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
 def _opt_finite(v, where):
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ControllerError(f"{where}: expected a finite number or null, got {v!r}")
-    return float(v)
+    return finite(v, where, ControllerError, allow_none=True)
 
 
 class Evolution:
@@ -220,7 +213,7 @@ class Evolution:
     @classmethod
     def from_json(cls, text: str, config) -> "Evolution":
         """Restore from to_json text (strict JSON, validated)."""
-        return cls.from_dict(loads_strict(text), config)
+        return cls.from_dict(strict_json_loads(text, "evolution state", ControllerError), config)
 
     @classmethod
     def from_dict(cls, d: dict, config) -> "Evolution":
@@ -250,13 +243,13 @@ class Evolution:
             if saved != settings:
                 diff = sorted(k for k, v in saved.to_dict().items() if settings.to_dict()[k] != v)
                 raise ControllerError(f"evolution state: settings differ from the config's: {diff}")
-        if not _is_int(d["generation"]) or d["generation"] < 0:
+        if not is_int(d["generation"]) or d["generation"] < 0:
             raise ControllerError("evolution state: generation must be an int >= 0")
 
         rng = d["rng"]
         try:
             state = (rng["version"], tuple(rng["state"]), _opt_finite(rng["gauss_next"], "rng"))
-            if not all(_is_int(v) for v in state[1]):
+            if not all(is_int(v) for v in state[1]):
                 raise ValueError("non-int in state")
             probe = random.Random()
             probe.setstate(state)
@@ -276,7 +269,7 @@ class Evolution:
 
         nnk = d["next_node_key"]
         max_node = max((k for g in population.values() for k in g.nodes), default=-1)
-        if nnk is not None and (not _is_int(nnk) or nnk <= max_node):
+        if nnk is not None and (not is_int(nnk) or nnk <= max_node):
             raise ControllerError(f"evolution state: next_node_key {nnk!r} must be an int "
                                   f"> every node key ({max_node})")
         evo = cls(config, state, nnk)
@@ -285,19 +278,19 @@ class Evolution:
 
         rs = d["reproduction"]
         try:
-            if not (_is_int(rs["next_genome_key"]) and rs["next_genome_key"] > max(population)):
+            if not (is_int(rs["next_genome_key"]) and rs["next_genome_key"] > max(population)):
                 raise ValueError(f"next_genome_key {rs['next_genome_key']!r} must exceed every "
                                  f"genome key ({max(population)})")
             max_inn = max((c.innovation for g in population.values()
                            for c in g.connections.values()), default=0)
-            if not (_is_int(rs["innovation_counter"]) and rs["innovation_counter"] >= max_inn):
+            if not (is_int(rs["innovation_counter"]) and rs["innovation_counter"] >= max_inn):
                 raise ValueError(f"innovation_counter {rs['innovation_counter']!r} is below "
                                  f"an innovation in use ({max_inn})")
             for k, parents in rs["ancestors"]:
-                if not _is_int(k) or not all(_is_int(p) for p in parents):
+                if not is_int(k) or not all(is_int(p) for p in parents):
                     raise ValueError(f"bad ancestors entry {k!r}")
             for a, b, t, n in rs["generation_innovations"]:
-                if not (_is_int(a) and _is_int(b) and isinstance(t, str) and _is_int(n)):
+                if not (is_int(a) and is_int(b) and isinstance(t, str) and is_int(n)):
                     raise ValueError(f"bad generation_innovations entry {[a, b, t, n]!r}")
             evo.reproduction.set_state(rs)
         except (TypeError, ValueError, KeyError) as e:
@@ -309,10 +302,10 @@ class Evolution:
             seen = {}
             for sd in ss["species"]:
                 sid = sd["key"]
-                if not _is_int(sid) or sid in sset.species:
+                if not is_int(sid) or sid in sset.species:
                     raise ValueError(f"bad or duplicate species key {sid!r}")
                 s = Species(sid, sd["created"])
-                if not (_is_int(sd["created"]) and _is_int(sd["last_improved"])):
+                if not (is_int(sd["created"]) and is_int(sd["last_improved"])):
                     raise ValueError(f"species {sid}: created/last_improved must be ints")
                 s.last_improved = sd["last_improved"]
                 members = {}
@@ -339,7 +332,7 @@ class Evolution:
                 raise ValueError("genome_to_species disagrees with the species members")
             sset.genome_to_species = {g: s for g, s in ss["genome_to_species"]}
             nsk = ss["next_species_key"]
-            if not _is_int(nsk) or nsk <= max(sset.species, default=0):
+            if not is_int(nsk) or nsk <= max(sset.species, default=0):
                 raise ValueError(f"next_species_key {nsk!r} must exceed every species key")
             sset.indexer = count(nsk)
         except (TypeError, ValueError, KeyError) as e:

@@ -33,6 +33,8 @@ from neat.activations import ActivationFunctionSet
 from neat.genes import DefaultConnectionGene, DefaultNodeGene
 from neat.genome import DefaultGenome, DefaultGenomeConfig
 
+from ..util.jsonio import HierneatError
+
 __all__ = [
     "ControllerError", "NeatSettings", "HierNeatConfig", "make_neat_config",
     "HierGenomeConfig", "FastConnectionGene", "FastGenome", "HierGenome", "HierReproduction",
@@ -47,7 +49,7 @@ OUTPUT_NODE_ATTRIBUTES = {"bias": 0.0, "response": 1.0,
 _KNOWN_ACTIVATIONS = frozenset(ActivationFunctionSet().functions)
 
 
-class ControllerError(ValueError):
+class ControllerError(HierneatError):
     """Invalid genome / controller / evolution-state data (names the offending item)."""
 
 

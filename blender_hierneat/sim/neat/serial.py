@@ -1,4 +1,5 @@
-"""Genome <-> plain-JSON dicts with strict validation on load (never pickle).
+"""Genome <-> plain-JSON dicts with strict validation on load (never pickle);
+strict JSON text itself is :mod:`..util.jsonio`.
 
 Genome dict layout (lists keep neat's dict insertion order, which matters for an
 exact resume: mutation walks genes in that order)::
@@ -13,15 +14,14 @@ Input pins are implicit (keys -1..-num_inputs); output nodes are 0..num_outputs-
 """
 from __future__ import annotations
 
-import json
 import math
 
 from neat.attributes import BoolAttribute, FloatAttribute, StringAttribute
 
+from ..util.jsonio import finite, is_int
 from .genome import OUTPUT_NODE_ATTRIBUTES, ControllerError
 
-__all__ = ["genome_to_dict", "genome_from_dict", "loads_strict", "dumps_strict",
-           "find_cycle", "MAX_GENES"]
+__all__ = ["genome_to_dict", "genome_from_dict", "find_cycle", "MAX_GENES"]
 
 #: Default limit on nodes + connections of one genome accepted by genome_from_dict.
 MAX_GENES = 100_000
@@ -75,17 +75,8 @@ def genome_to_dict(genome, config=None) -> dict:
     return d
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
 def _finite(v, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ControllerError(f"{where}: expected a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise ControllerError(f"{where}: {v!r} is not a finite number")
-    return v
+    return finite(v, where, ControllerError)
 
 
 def find_cycle(edges):
@@ -138,7 +129,7 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
     if unknown:
         raise ControllerError(f"genome: unknown field(s) {sorted(unknown)}")
     gkey = d["key"]
-    if not _is_int(gkey):
+    if not is_int(gkey):
         raise ControllerError(f"genome: key must be an int, got {gkey!r}")
     g = f"genome {gkey}"
     n_in, n_out = gc.num_inputs, gc.num_outputs
@@ -163,7 +154,7 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
         if not isinstance(nd, dict):
             raise ControllerError(f"{g} node #{i}: expected a JSON object")
         k = nd.get("key")
-        if not _is_int(k):
+        if not is_int(k):
             raise ControllerError(f"{g} node #{i}: key must be an int, got {k!r}")
         where = f"{g} node {k}"
         if k < 0:
@@ -206,7 +197,7 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
         if not isinstance(cd, dict):
             raise ControllerError(f"{g} connection #{i}: expected a JSON object")
         a, b = cd.get("in"), cd.get("out")
-        if not _is_int(a) or not _is_int(b):
+        if not is_int(a) or not is_int(b):
             raise ControllerError(f"{g} connection #{i}: in/out must be ints, got {a!r}, {b!r}")
         where = f"{g} connection {a}->{b}"
         if set(cd) != set(_CONN_FIELDS):
@@ -226,7 +217,7 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
         elif a in output_keys:
             raise ControllerError(f"{where}: connection out of output node {a}")
         inn = cd["innovation"]
-        if not _is_int(inn) or inn < 0:
+        if not is_int(inn) or inn < 0:
             raise ControllerError(f"{where}: innovation must be an int >= 0, got {inn!r}")
         if not isinstance(cd["enabled"], bool):
             raise ControllerError(f"{where}: enabled must be true/false, got {cd['enabled']!r}")
@@ -241,22 +232,3 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
         raise ControllerError(f"{g}: connections form a cycle {path} (feed-forward genomes "
                               f"must be acyclic, disabled connections included)")
     return genome
-
-
-def _reject_constant(name):
-    raise ControllerError(f"JSON: {name} is not allowed (numbers must be finite)")
-
-
-def loads_strict(text, *, max_chars: int = 256 * 1024 * 1024):
-    """json.loads that rejects NaN/Infinity and texts longer than max_chars."""
-    if len(text) > max_chars:
-        raise ControllerError(f"JSON: {len(text)} characters exceed the limit of {max_chars}")
-    try:
-        return json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as e:
-        raise ControllerError(f"JSON: {e}") from None
-
-
-def dumps_strict(obj, **kw) -> str:
-    """json.dumps that refuses NaN/Infinity (allow_nan=False)."""
-    return json.dumps(obj, allow_nan=False, **kw)

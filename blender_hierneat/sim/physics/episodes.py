@@ -20,7 +20,8 @@ from typing import Optional
 
 import numpy as np
 
-from .layout import InputBuilder, Layout, heading, targets_from_outputs
+from ..util.geometry import from_heading, heading
+from .layout import InputBuilder, Layout, targets_from_outputs
 from .mjcf import CompiledModel
 from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fitness_fw, match_dofs
 
@@ -56,13 +57,6 @@ def row_sums(a: np.ndarray) -> np.ndarray:
     for j in range(1, a.shape[1]):
         out += a[:, j]
     return out
-
-
-def _rotate_z(cos_a, sin_a, v):
-    """Rotate heading-frame vectors v (B, 3) into the world by yaw (cos_a, sin_a) (B,)."""
-    x = cos_a * v[:, 0] - sin_a * v[:, 1]
-    y = sin_a * v[:, 0] + cos_a * v[:, 1]
-    return np.stack([x, y, v[:, 2]], axis=1)
 
 
 class EpisodeRunner:
@@ -178,7 +172,7 @@ class EpisodeRunner:
             shoulder = sens[:, s["shoulder_pos"]]
             start = reach & ~prev_reach
             if start.any():
-                new_world = shoulder + _rotate_z(cos_a, sin_a, targets_rel[:, k])
+                new_world = shoulder + from_heading(cos_a, sin_a, targets_rel[:, k])
                 reach_world[start] = new_world[start]
             if given_world is not None:
                 reach_world[:] = given_world[:, k]
@@ -212,7 +206,7 @@ class EpisodeRunner:
             feet_z = np.stack([sens[:, s["left_foot_pos"]][:, 2], sens[:, s["right_foot_pos"]][:, 2]], axis=1)
             feet_sq = row_sums((feet_z - self.rest_feet_z) ** 2)
             hand = sens[:, s["hand_pos"]]
-            rest_goal = sens[:, s["shoulder_pos"]] + _rotate_z(cos_a, sin_a, np.broadcast_to(hand_rel, (n, 3)))
+            rest_goal = sens[:, s["shoulder_pos"]] + from_heading(cos_a, sin_a, np.broadcast_to(hand_rel, (n, 3)))
             hand_goal = np.where(reach[:, None], reach_world, rest_goal)
             reach_dist = np.linalg.norm(hand - hand_goal, axis=1)
             torque_sq = row_sums(force * force)

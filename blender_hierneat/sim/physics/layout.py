@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..util.geometry import heading, rotate_inverse, to_heading
 from .mjcf import CompiledModel
 
 VELOCITY_SCALE = 0.1
@@ -43,7 +44,7 @@ CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z", "hand_error:x", "
 
 @dataclass(frozen=True)
 class Layout:
-    """Input and output names in order; ``hash`` identifies the layout."""
+    """Input and output names in order (the controller file stores them; loading compares them)."""
 
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
@@ -77,37 +78,6 @@ def make_layout(dof_names) -> Layout:
     return Layout(tuple(inputs), tuple(f"target:{d}" for d in dof_names))
 
 
-def _rotate_inverse(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vectors v (B, 3) by the inverse of unit quaternions quat (B, 4) (w, x, y, z)."""
-    w = quat[:, :1]
-    u = -quat[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def heading(quat: np.ndarray, forward_axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """cos and sin of the yaw of a body's forward axis (its frame's ``forward_axis``), (B,)."""
-    w, x, y, z = quat.T
-    # rotate forward_axis by quat (vectorised)
-    f = np.broadcast_to(forward_axis, (len(quat), 3))
-    u = quat[:, 1:]
-    t = 2.0 * np.cross(u, f)
-    fw = f + w[:, None] * t + np.cross(u, t)
-    yaw_vec = fw[:, :2]
-    norm = np.maximum(np.linalg.norm(yaw_vec, axis=1), 1e-9)
-    # yaw measured from world -Y (the rest facing direction)
-    fx, fy = yaw_vec[:, 0] / norm, yaw_vec[:, 1] / norm
-    # angle a such that R(a) @ (0, -1) = (fx, fy): fx = sin a, fy = -cos a
-    return -fy, fx
-
-
-def to_heading(cos_a: np.ndarray, sin_a: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Express world vectors v (B, 3) in the heading frame (rotate by -yaw about Z)."""
-    x = cos_a * v[:, 0] + sin_a * v[:, 1]
-    y = -sin_a * v[:, 0] + cos_a * v[:, 1]
-    return np.stack([x, y, v[:, 2]], axis=1)
-
-
 class InputBuilder:
     """Computes the layout's inputs for a batch of simulations from their state.
 
@@ -123,7 +93,7 @@ class InputBuilder:
         self.rest_foot_z = np.array([cm.rest_sensor[s["left_foot_pos"]][2], cm.rest_sensor[s["right_foot_pos"]][2]])
         # the pelvis frame's axis that points forward at rest (world -Y)
         pq = cm.rest_sensor[s["pelvis_quat"]][None, :]
-        self.pelvis_forward = _rotate_inverse(pq, np.array([[0.0, -1.0, 0.0]]))[0]
+        self.pelvis_forward = rotate_inverse(pq, np.array([[0.0, -1.0, 0.0]]))[0]
 
     def __call__(self, qpos, qvel, sensordata, reach, target) -> np.ndarray:
         cm, s = self.cm, self.s
@@ -137,7 +107,7 @@ class InputBuilder:
         pq = sensordata[:, s["pelvis_quat"]]
         up = np.zeros((B, 3))
         up[:, 2] = 1.0
-        out[:, k:k + 3] = _rotate_inverse(pq, up)
+        out[:, k:k + 3] = rotate_inverse(pq, up)
         c, sn = heading(pq, self.pelvis_forward)
         out[:, k + 3:k + 6] = to_heading(c, sn, sensordata[:, s["pelvis_angvel"]]) * ANGVEL_SCALE
         feet_mid = 0.5 * (sensordata[:, s["left_foot_pos"]] + sensordata[:, s["right_foot_pos"]])

@@ -19,62 +19,14 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..util.geometry import mat_to_quat
 from .anthropometry import MASS_MODELS, MASS_SOURCE, NotHumanoid, human_masses, human_segments
 from .spec import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
 
 BOX_ROLES = ("left_foot", "right_foot", "left_toes", "right_toes")
 
 
-# ------------------------------------------------------------------ quaternions
-def quat_mul(a: Sequence[float], b: Sequence[float]) -> np.ndarray:
-    """Hamilton product of (w, x, y, z) quaternions."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
-
-
-def quat_conj(q: Sequence[float]) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]], dtype=float)
-
-
-def quat_to_mat(q: Sequence[float]) -> np.ndarray:
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def mat_to_quat(m: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> unit quaternion (w, x, y, z) with w >= 0."""
-    m = np.asarray(m, dtype=float)
-    t = np.trace(m)
-    if t > 0:
-        s = math.sqrt(t + 1.0) * 2
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    # q and -q are one rotation: the first component clear of float noise is made positive, so a
-    # half-turn (w ~ 0) does not flip sign with the noise of the CPU or of Blender's float32 matrices
-    lead = next((c for c in q if abs(c) > 1e-6), q[0])
-    return q if lead >= 0 else -q
-
-
+# ------------------------------------------------------------------ frames
 def bone_frame(head: Sequence[float], tail: Sequence[float], up: Sequence[float]) -> np.ndarray:
     """Rotation matrix of a bone frame: +Y from head to tail, +Z as close to ``up`` as possible."""
     y = np.asarray(tail, float) - np.asarray(head, float)

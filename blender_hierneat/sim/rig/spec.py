@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import asdict, dataclass, field
 from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
+
+from ..util.jsonio import HierneatError, atomic_write_text, finite, load_json_file, rounded, strict_json_loads
 
 RIG_FORMAT = "hierneat-rig/1"
 MAX_RIG_BYTES = 64 * 1024 * 1024
@@ -37,7 +38,7 @@ ROLE_NAMES = (
 COLLIDER_TYPES = ("box", "capsule")
 
 
-class RigError(ValueError):
+class RigError(HierneatError):
     """A RigSpec that cannot be used; the message names the body and the problem."""
 
 
@@ -195,9 +196,7 @@ class RigSpec:
 
     @classmethod
     def from_json(cls, text: str) -> "RigSpec":
-        if len(text) > MAX_RIG_BYTES:
-            raise RigError(f"rig file is larger than {MAX_RIG_BYTES} bytes")
-        return _parse_rig(strict_json_loads(text, what="rig"))
+        return _parse_rig(strict_json_loads(text, "rig", RigError, max_chars=MAX_RIG_BYTES))
 
     @classmethod
     def load(cls, path: str) -> "RigSpec":
@@ -210,85 +209,13 @@ class RigSpec:
 
 
 # ---------------------------------------------------------------------- helpers
-def rounded(obj: Any, digits: int) -> Any:
-    """``obj`` (JSON-like) with every float rounded to ``digits`` decimals and -0.0 made 0.0."""
-    if isinstance(obj, float):
-        return round(obj, digits) + 0.0
-    if isinstance(obj, dict):
-        return {k: rounded(v, digits) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [rounded(v, digits) for v in obj]
-    return obj
-
-
-def load_json_file(path: str, what: str, max_bytes: int, error: type, parse):
-    """Read a user file of at most ``max_bytes`` and ``parse`` its text; every failure is an
-    ``error`` whose message starts with the path (so nothing half-read is ever used)."""
-    try:
-        size = os.path.getsize(path)
-    except OSError as exc:
-        raise error(f"cannot read {what} {path!r}: {exc.strerror}") from None
-    if size > max_bytes:
-        raise error(f"{what} {path!r} is larger than {max_bytes} bytes")
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            text = fh.read()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"cannot read {what} {path!r}: {exc}") from None
-    try:
-        return parse(text)
-    except error as exc:
-        raise error(f"{path}: {exc}") from None
-
-
-def atomic_write_text(path: str, text: str) -> None:
-    """Write text to path via a temporary file in the same folder and a rename."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def strict_json_loads(text: str, what: str = "file") -> Any:
-    """json.loads that rejects NaN/Infinity and names truncation clearly."""
-
-    def _reject(token: str) -> Any:
-        raise ValueError(f"{token} is not allowed")
-
-    try:
-        return json.loads(text, parse_constant=_reject)
-    except json.JSONDecodeError as exc:
-        if exc.pos >= len(text.rstrip()) - 1 or exc.msg.startswith("Unterminated string"):
-            raise RigError(f"{what} JSON is truncated or incomplete (ends at line {exc.lineno})") from None
-        raise RigError(f"{what} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    except ValueError as exc:
-        raise RigError(f"{what} JSON: {exc}") from None
-
-
 def _where(body: Optional[str]) -> str:
     return f"body {body!r}: " if body else ""
 
 
 def _finite(value: Any, what: str, body: Optional[str], positive: bool = False,
             nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RigError(f"{_where(body)}{what} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise RigError(f"{_where(body)}{what} must be finite, got {value!r}")
-    if positive and not v > 0:
-        raise RigError(f"{_where(body)}{what} must be positive, got {value!r}")
-    if nonneg and v < 0:
-        raise RigError(f"{_where(body)}{what} must not be negative, got {value!r}")
-    return v
+    return finite(value, f"{_where(body)}{what}", RigError, positive=positive, nonneg=nonneg)
 
 
 def _vec(value: Any, n: int, what: str, body: Optional[str], **kw) -> tuple:
@@ -358,7 +285,6 @@ def _parse_collider(c: Any, body: str, index: int) -> Collider:
     ctype = c.get("type")
     if ctype not in COLLIDER_TYPES:
         raise RigError(f"{_where(body)}{what} type must be one of {COLLIDER_TYPES}, got {ctype!r}")
-    n = 3 if ctype == "box" else 2
     size = c.get("size")
     if ctype == "box":
         size = _vec(size, 3, f"{what} size", body, positive=True)
@@ -366,7 +292,6 @@ def _parse_collider(c: Any, body: str, index: int) -> Collider:
         size = _vec(size, 2, f"{what} size", body, nonneg=True)
         if not size[0] > 0:
             raise RigError(f"{_where(body)}{what} capsule radius must be positive, got {size[0]!r}")
-    del n
     return Collider(
         type=ctype,
         size=size,

@@ -327,7 +327,7 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
     if not os.path.exists(request_path):           # what resume_job starts again
         import json
 
-        from ..rig.spec import atomic_write_text
+        from ..util.jsonio import atomic_write_text
 
         atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": request.to_dict()}, indent=1))
     kw: dict = {}

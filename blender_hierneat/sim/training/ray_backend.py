@@ -182,7 +182,8 @@ class _Worker:
     def evaluate(self, frozen: list, new_modules: dict, chunk: bytes, task: dict, seeds: list,
                  wire: str = "network") -> dict:
         from ..control.controller import Module
-        from ..neat.serial import genome_from_dict, loads_strict
+        from ..neat.serial import genome_from_dict
+        from ..util.jsonio import strict_json_loads
         from ..physics.tasks import TaskSettings
         from .trainer import local_fitness
 
@@ -190,14 +191,14 @@ class _Worker:
         for h, body in new_modules.items():
             if hashlib.sha256(body).hexdigest() != h:
                 raise RayBackendError("a frozen module arrived damaged (hash mismatch)")
-            m = loads_strict(body.decode())
+            m = strict_json_loads(body.decode(), "frozen module", RayBackendError)
             self.modules[h] = Module(name=m["name"], task=TaskSettings.from_dict(m["task"]),
                                      genome=genome_from_dict(m["genome"], self.config), inputs=m["inputs"])
         missing = [h for h in frozen if h not in self.modules]
         if missing:
             raise RayBackendError(f"worker {os.getpid()} lacks frozen module(s) {missing}")
         self.modules = {h: self.modules[h] for h in frozen}      # drop modules no longer used
-        items = loads_strict(chunk.decode())
+        items = strict_json_loads(chunk.decode(), "genome chunk", RayBackendError)
         if wire == "network":
             genomes = [from_network_form(v) for v in items]
         else:

@@ -407,13 +407,10 @@ def merge_settings(overrides: Any, base: Optional[TrainSettings] = None, *, sour
 
 def load_settings_file(path: str) -> dict:
     """The overrides in a settings JSON file (at most MAX_SETTINGS_BYTES, strict JSON: no NaN/Infinity)."""
-    from ..rig.spec import RigError, load_json_file, strict_json_loads
+    from ..util.jsonio import load_json_file, strict_json_loads
 
     def parse(text: str) -> dict:
-        try:
-            data = strict_json_loads(text, what="settings")
-        except RigError as exc:
-            raise SettingsError(str(exc)) from None
+        data = strict_json_loads(text, "settings", SettingsError)
         if not isinstance(data, dict):
             raise SettingsError(f"settings must be a JSON object, got {type(data).__name__}")
         return data

@@ -35,9 +35,10 @@ from ..physics.layout import make_layout
 from ..physics.mjcf import SimSettings, build_mjcf, compile_model
 from ..neat.evolution import Evolution
 from ..neat.genome import ControllerError, make_neat_config
-from ..neat.serial import genome_from_dict, genome_to_dict, loads_strict
+from ..neat.serial import genome_from_dict, genome_to_dict
 from ..neat.network import compile_networks
-from ..rig.spec import RigSpec, atomic_write_text, load_json_file
+from ..rig.spec import RigSpec
+from ..util.jsonio import atomic_write_text, load_json_file, strict_json_loads
 from ..physics.tasks import TaskSettings, fitness_max, make_schedule, match_dofs
 from .settings import MAX_SEED, MODULE_NEAT, TRAINING_NEAT, SettingsError, TrainSettings  # noqa: F401 (API)
 from .settings import settings_differences
@@ -297,7 +298,8 @@ class Trainer:
         nothing is resumed. A damaged or foreign checkpoint is a ControllerError, never
         a silent fresh start."""
         path = os.path.join(checkpoint_dir, "checkpoint.json")
-        d = load_json_file(path, "checkpoint", MAX_CHECKPOINT_BYTES, ControllerError, loads_strict)
+        d = load_json_file(path, "checkpoint", MAX_CHECKPOINT_BYTES, ControllerError,
+                           lambda text: strict_json_loads(text, "checkpoint", ControllerError))
         if not isinstance(d, dict) or d.get("format") != CHECKPOINT_FORMAT:
             found = d.get("format") if isinstance(d, dict) else None
             raise ControllerError(f"{path}: not a {CHECKPOINT_FORMAT} file (format {found!r})")

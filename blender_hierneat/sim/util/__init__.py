@@ -1,0 +1,1 @@
+"""Helpers every other sub-package uses: JSON I/O (:mod:`.jsonio`) and geometry (:mod:`.geometry`)."""

@@ -1,0 +1,114 @@
+"""User files as strict JSON: one error base, one validator set, bounded reads, atomic writes.
+
+Every user file (rig, controller, trajectory, checkpoint, job) is read with
+:func:`load_json_file` (size-bounded, the path in every message) and
+:func:`strict_json_loads` (NaN/Infinity rejected, truncation named), and
+written with :func:`atomic_write_text` (temp file in the same folder, then a
+rename, so a crash never leaves half a file). Each file type has its own
+error class derived from :class:`HierneatError`, so a caller can catch one
+kind or all of them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from typing import Any, Callable, Optional
+
+
+class HierneatError(ValueError):
+    """Bad user data (a file, a field, a setting); the message names where and what."""
+
+
+def is_int(value: Any) -> bool:
+    """True for an int that is not a bool (JSON true/false are not numbers here)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def finite(value: Any, what: str, error: type = HierneatError, *, positive: bool = False,
+           nonneg: bool = False, allow_none: bool = False) -> Optional[float]:
+    """``value`` as a finite float, or ``error`` naming ``what`` (and None if ``allow_none``)."""
+    if allow_none and value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise error(f"{what} must be a number{' or null' if allow_none else ''}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise error(f"{what} must be finite, got {value!r}")
+    if positive and not v > 0:
+        raise error(f"{what} must be positive, got {value!r}")
+    if nonneg and v < 0:
+        raise error(f"{what} must not be negative, got {value!r}")
+    return v
+
+
+def strict_json_loads(text: str, what: str = "file", error: type = HierneatError, *,
+                      max_chars: Optional[int] = None) -> Any:
+    """json.loads that rejects NaN/Infinity and texts over ``max_chars``, and names truncation."""
+    if max_chars is not None and len(text) > max_chars:
+        raise error(f"{what} is larger than {max_chars} bytes")
+
+    def _reject(token: str) -> Any:
+        raise ValueError(f"{token} is not allowed (numbers must be finite)")
+
+    try:
+        return json.loads(text, parse_constant=_reject)
+    except json.JSONDecodeError as exc:
+        if exc.pos >= len(text.rstrip()) - 1 or exc.msg.startswith("Unterminated string"):
+            raise error(f"{what} JSON is truncated or incomplete (ends at line {exc.lineno})") from None
+        raise error(f"{what} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except ValueError as exc:
+        raise error(f"{what} JSON: {exc}") from None
+
+
+def dumps_strict(obj: Any, **kw) -> str:
+    """json.dumps that refuses NaN/Infinity (allow_nan=False)."""
+    return json.dumps(obj, allow_nan=False, **kw)
+
+
+def load_json_file(path: str, what: str, max_bytes: int, error: type, parse: Callable[[str], Any]) -> Any:
+    """Read a user file of at most ``max_bytes`` and ``parse`` its text; every failure is an
+    ``error`` whose message starts with the path (so nothing half-read is ever used)."""
+    try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise error(f"cannot read {what} {path!r}: {exc.strerror}") from None
+    if size > max_bytes:
+        raise error(f"{what} {path!r} is larger than {max_bytes} bytes")
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            text = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"cannot read {what} {path!r}: {exc}") from None
+    try:
+        return parse(text)
+    except error as exc:
+        raise error(f"{path}: {exc}") from None
+
+
+def atomic_write_text(path: str, text: str) -> None:
+    """Write text to path via a temporary file in the same folder and a rename."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def rounded(obj: Any, digits: int) -> Any:
+    """``obj`` (JSON-like) with every float rounded to ``digits`` decimals and -0.0 made 0.0."""
+    if isinstance(obj, float):
+        return round(obj, digits) + 0.0
+    if isinstance(obj, dict):
+        return {k: rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [rounded(v, digits) for v in obj]
+    return obj

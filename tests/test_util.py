@@ -1,0 +1,67 @@
+"""sim/util: the one strict-JSON reader and error base, and the geometry every layer shares."""
+
+import numpy as np
+import pytest
+
+from blender_hierneat.sim.control.trajectory import TrajectoryError
+from blender_hierneat.sim.neat.genome import ControllerError
+from blender_hierneat.sim.rig.spec import RigError
+from blender_hierneat.sim.util.geometry import (forward_kinematics, from_heading, heading, quat_mul, quat_mul_rows,
+                                                 quat_to_mat, rotate, rotate_inverse, to_heading)
+from blender_hierneat.sim.util.jsonio import (HierneatError, atomic_write_text, finite, is_int, load_json_file,
+                                              strict_json_loads)
+
+
+def test_every_file_error_is_one_kind():
+    for cls in (RigError, ControllerError, TrajectoryError):
+        assert issubclass(cls, HierneatError) and issubclass(cls, ValueError)
+
+
+def test_strict_json_names_the_problem(tmp_path):
+    with pytest.raises(RigError, match="rig JSON: NaN is not allowed"):
+        strict_json_loads('{"a": NaN}', "rig", RigError)
+    with pytest.raises(ControllerError, match="truncated"):
+        strict_json_loads('{"a": [1, 2', "controller", ControllerError)
+    with pytest.raises(HierneatError, match="larger than 4 bytes"):
+        strict_json_loads("[1, 2, 3]", "file", max_chars=4)
+    path = tmp_path / "x.json"
+    atomic_write_text(str(path), '{"a": Infinity}')
+    assert [p.name for p in tmp_path.iterdir()] == ["x.json"]      # no temp file left behind
+    with pytest.raises(TrajectoryError, match=r"x\.json: t JSON: Infinity"):
+        load_json_file(str(path), "t", 100, TrajectoryError, lambda s: strict_json_loads(s, "t", TrajectoryError))
+
+
+def test_one_validator_set():
+    assert is_int(3) and not is_int(True) and not is_int(3.0)
+    assert finite(2, "w") == 2.0 and finite(None, "w", allow_none=True) is None
+    for bad, msg in ((True, "w must be a number"), ("1", "w must be a number"), (float("nan"), "w must be finite")):
+        with pytest.raises(HierneatError, match=msg):
+            finite(bad, "w")
+    with pytest.raises(RigError, match="w must be positive"):
+        finite(0.0, "w", RigError, positive=True)
+
+
+def test_rotations_agree():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(5, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    v = rng.normal(size=(5, 3))
+    assert np.allclose(rotate(q, v), [quat_to_mat(qi) @ vi for qi, vi in zip(q, v)])
+    assert np.allclose(rotate_inverse(q, rotate(q, v)), v)
+    assert np.array_equal(quat_mul_rows(q, q[::-1]), np.array([quat_mul(a, b) for a, b in zip(q, q[::-1])]))
+    c, s = heading(q, np.array([0.0, -1.0, 0.0]))
+    assert np.allclose(c * c + s * s, 1.0)
+    assert np.allclose(from_heading(c, s, to_heading(c, s, v)), v)
+
+
+def test_forward_kinematics_of_a_chain():
+    from types import SimpleNamespace as B
+
+    turn = (np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5))          # 90 degrees about z
+    bodies = [B(name="a", parent=None, pos=(0.0, 0.0, 1.0), quat=turn),
+              B(name="b", parent="a", pos=(0.0, 1.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0))]
+    xpos, xquat = forward_kinematics(bodies)
+    assert np.allclose(xpos, [[0, 0, 1], [-1, 0, 1]])       # b's offset turned from +y to -x
+    xpos, xquat = forward_kinematics(bodies, pose=[(1.0, 0.0, 0.0, 0.0), turn], root_offset=(1.0, 0.0, 0.0))
+    assert np.allclose(xpos, [[1, 0, 1], [0, 0, 1]])
+    assert np.allclose(quat_to_mat(xquat[1]) @ [1.0, 0, 0], [-1, 0, 0])   # two quarter turns

@@ -214,15 +214,8 @@ def human_masses(seg: Segmentation, volumes: dict, lengths: dict, total: float) 
 
 def spec_segments(spec) -> Segmentation:
     """human_segments for a RigSpec (joint positions from its rest frames)."""
-    from .build import quat_to_mat
+    from ..util.geometry import forward_kinematics
 
-    world: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for b in spec.bodies:
-        lp, lr = np.asarray(b.pos, float), quat_to_mat(b.quat)
-        if b.parent is None:
-            world[b.name] = (lp, lr)
-        else:
-            pp, pr = world[b.parent]
-            world[b.name] = (pp + pr @ lp, pr @ lr)
+    xpos, _ = forward_kinematics(spec.bodies)
     return human_segments([b.name for b in spec.bodies], [b.parent for b in spec.bodies],
-                          [world[b.name][0] for b in spec.bodies], [b.length for b in spec.bodies], spec.roles)
+                          list(xpos), [b.length for b in spec.bodies], spec.roles)

@@ -26,12 +26,13 @@ from typing import Any, Optional
 from ..control.playback import DEFAULT_TARGETS
 from ..neat.genome import NeatSettings
 from ..physics.tasks import OBJECTIVES, TASKS, PushSettings, ReachSettings, TaskSettings, default_task
+from ..util.jsonio import HierneatError
 
 MAX_SEED = 2 ** 31 - 1
 MAX_SETTINGS_BYTES = 1024 * 1024
 
 
-class SettingsError(ValueError):
+class SettingsError(HierneatError):
     """Settings that cannot be used; the message names the file or option, the key path and the problem."""
 
 

@@ -172,7 +172,8 @@ def armature_data(context: bpy.types.Context, arm_obj: bpy.types.Object,
             meta = RigMeta.from_json(str(arm_obj[RIG_META_KEY]))
         except RigError as exc:
             warnings.append(f"armature {arm_obj.name!r}: {exc}; ignored")
-    return ArmatureData(name=arm_obj.name, bones=raw, meshes=meshes, meta=meta), warnings
+    scale = float(np.cbrt(abs(np.linalg.det(mw[:3, :3]))))
+    return ArmatureData(name=arm_obj.name, bones=raw, meshes=meshes, meta=meta, world_scale=scale), warnings
 
 
 def extract_rigspec(context: bpy.types.Context, arm_obj: Optional[bpy.types.Object] = None,

@@ -306,3 +306,26 @@ def test_rigs_without_merges_keep_their_file_form():
     assert spec.merged_bones == [] and "merged_bones" not in json.loads(spec.to_json())
     with pytest.raises(RigError, match=r"merged_bones\[0\]: bone 'x' is merged into unknown body 'nope'"):
         RigSpec.from_dict({**spec.to_dict(), "merged_bones": [{"bone": "x", "body": "nope", "reason": "?"}]})
+
+
+def test_a_rescaled_rig_recomputes_the_masses_and_gains_stored_on_its_bones():
+    from blender_hierneat.sim.rig.armature import BoneMeta, DofMeta
+
+    def with_meta(scale):
+        d = armature(_mixamo())
+        d.world_scale = scale
+        for b in d.bones:
+            if b.parent is not None and b.name.endswith(("Leg", "Spine")):
+                b.meta = BoneMeta(body=b.name.split(":")[1], mass=9.0, kind="knee",
+                                  dofs=[DofMeta(name=f"{b.name}_x", axis=(1.0, 0.0, 0.0), range=(-1.0, 1.0),
+                                                kp=555.0)])
+        return d
+
+    same, warnings = rigspec_from_armature(with_meta(1.0))
+    assert same.body("LeftLeg").mass == 9.0 and same.body("LeftLeg").dofs[0].kp == 555.0
+    assert not any("scaled" in w for w in warnings)
+    big, warnings = rigspec_from_armature(with_meta(1.2))
+    assert big.body("LeftLeg").mass != 9.0 and big.body("LeftLeg").dofs[0].kp != 555.0
+    assert big.body("LeftLeg").dofs[0].name == "mixamorig:LeftLeg_x"          # names and axes are kept
+    assert abs(big.total_mass - 70.0) < 1e-9
+    assert any("scaled x1.2: the masses and gains stored on its bones" in w for w in warnings)

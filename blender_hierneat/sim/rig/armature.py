@@ -50,7 +50,9 @@ Rules (documented for users in the panel's tooltips):
 - ``BoneMeta`` (stored by ``hierneat.add_humanoid`` on each pose bone) and
   ``RigMeta`` (on the armature object) restore what Blender cannot hold
   (DoF names and gains, masses, body names, hand site), so a rig made from a
-  RigSpec exports back to the same RigSpec.
+  RigSpec exports back to the same RigSpec; when the armature object is scaled
+  (``ArmatureData.world_scale``), the stored masses and gains no longer fit and
+  are recomputed (warning).
 """
 
 from __future__ import annotations
@@ -203,6 +205,7 @@ class ArmatureData:
     bones: list[RawBone]            # parent-first
     meshes: list[MeshPart]
     meta: Optional[RigMeta] = None
+    world_scale: float = 1.0        # the armature object's (uniform) world scale
 
 
 @dataclass
@@ -299,7 +302,7 @@ def default_dofs(bone: RawBone, part: str, body: str, forward: Optional[np.ndarr
     return out
 
 
-def _dofs_from_meta(bone: RawBone) -> list[DofInput]:
+def _dofs_from_meta(bone: RawBone, keep_gains: bool = True) -> list[DofInput]:
     out = []
     for d in bone.meta.dofs:
         rng = d.range
@@ -311,7 +314,8 @@ def _dofs_from_meta(bone: RawBone) -> list[DofInput]:
                     rng = (float(lo), float(hi))
         if any(np.allclose(d.axis, _AXIS_VECTORS[a], atol=1e-6) for a in bone.ik_locked):
             continue
-        out.append(DofInput(name=d.name, axis=d.axis, range=rng, kp=d.kp, stiffness=d.stiffness,
+        out.append(DofInput(name=d.name, axis=d.axis, range=rng, kp=d.kp if keep_gains else None,
+                            stiffness=d.stiffness,
                             damping=d.damping, armature=d.armature))
     return out
 
@@ -621,6 +625,13 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
             along = float(np.dot(_world_tail(src) - by_name[main].head, by_name[main].rot[:, 1]))
             length[main] = max(length[main], along)
     forward = _facing([by_name[n] for n in kept], classes)
+    # Masses and gains stored by Add Humanoid fit the size it was made at; a rescaled character
+    # gets them anew (masses shared out of Total Mass, gains from the gain rules).
+    rescaled = abs(data.world_scale - 1.0) > 1e-3 and any(by_name[n].meta is not None for n in kept)
+    if rescaled:
+        warnings.append(f"armature {data.name!r} is scaled x{data.world_scale:.3g}: the masses and gains stored "
+                        f"on its bones are for its original size and are recomputed (Total Mass "
+                        f"{options.total_mass:g} kg)")
 
     inputs: list[BoneInput] = []
     for n in kept:
@@ -643,9 +654,9 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
         part = classes[n].part
         is_root = body_parent[n] is None
         if rb.meta is not None:
-            dofs = [] if is_root else _dofs_from_meta(rb)
+            dofs = [] if is_root else _dofs_from_meta(rb, keep_gains=not rescaled)
             kind = rb.meta.kind
-            mass = rb.meta.mass
+            mass = None if rescaled else rb.meta.mass
         else:
             dofs = [] if is_root else default_dofs(rb, part, body_name[n], forward)
             kind = classes[n].kind

@@ -138,6 +138,24 @@ def _positive_int(text: str) -> int:
     return v
 
 
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (v > 0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad flag is one line (``error: train: argument --seed: ...``), exit code 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog.removeprefix('python -m blender_hierneat.sim ')}: {message} "
+                     f"(see --help)\n")
+
+
 def cmd_train(args) -> int:
     from .training.trainer import Cancelled, Trainer, install_stop_handlers
     from .training.events import EventLog
@@ -249,7 +267,7 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m blender_hierneat.sim",
+    ap = _Parser(prog="python -m blender_hierneat.sim",
                                  description="blender_hierneat simulation, evolution and playback")
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -261,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="simulate the rest pose held by PD alone; print what happened")
     p.add_argument("--rig")
-    p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--seconds", type=_positive_float, default=20.0)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("train", help="evolve a controller (hierarchical by default)")
@@ -300,8 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("play", help="play a controller and write a Trajectory")
     p.add_argument("--controller", required=True)
     p.add_argument("--modules")
-    p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--seconds", type=_positive_float, default=10.0)
+    p.add_argument("--fps", type=_positive_float, default=30.0)
     p.add_argument("--pushes", action="store_true", help="random pushes at the pelvis")
     p.add_argument("--reach", action="store_true", help="run the reach FSM with random targets")
     p.add_argument("--seed", type=_seed_arg, default=0)
@@ -316,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="evaluation vs raw rollout, and stock neat-python vs ours, same run")
     p.add_argument("--rig")
     p.add_argument("--population", type=_positive_int, default=150)
-    p.add_argument("--seconds", type=float, default=5.0)
+    p.add_argument("--seconds", type=_positive_float, default=5.0)
     p.add_argument("--repeats", type=_positive_int, default=3)
     p.add_argument("--initial-connection", default="partial_direct 0.05",
                    help='genomes to measure with (neat syntax), e.g. "full_direct"')
@@ -335,8 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench-raw", help="MuJoCo's raw throughput on the model")
     p.add_argument("--rig")
-    p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per rollout")
-    p.add_argument("--batch", type=int, default=150, help="rollouts in the multi-thread measurement")
+    p.add_argument("--seconds", type=_positive_float, default=5.0, help="simulated seconds per rollout")
+    p.add_argument("--batch", type=_positive_int, default=150, help="rollouts in the multi-thread measurement")
     p.set_defaults(func=cmd_bench_raw)
     return ap
 

@@ -168,6 +168,8 @@ class Controller:
         ctl = cls(spec=spec, sim=sim, layout=layout, modules=modules, seed=seed,
                   baseline=bool(d.get("baseline", False)), mjcf_sha256=str(d.get("mjcf_sha256", "")),
                   training=dict(d.get("training", {})))
+        if ctl.mjcf_sha256 and mjcf_hash(build_mjcf(spec, sim)) != ctl.mjcf_sha256:
+            raise ControllerError(_MODEL_CHANGED)
         return ctl
 
     def compiled_model(self) -> CompiledModel:
@@ -175,9 +177,12 @@ class Controller:
         xml = build_mjcf(self.spec, self.sim)
         digest = mjcf_hash(xml)
         if self.mjcf_sha256 and digest != self.mjcf_sha256:
-            raise ControllerError("the MJCF rebuilt from the controller's rig differs from the one it was "
-                                  "trained on (different blender_hierneat or MuJoCo version?)")
+            raise ControllerError(_MODEL_CHANGED)
         return compile_model(self.spec, self.sim, xml=xml)
+
+
+_MODEL_CHANGED = ("its model (the MJCF rebuilt from its rig) differs from the one it was trained on: its rig "
+                  "was edited, or another blender_hierneat or MuJoCo version wrote it")
 
 
 def mjcf_hash(xml: str) -> str:

@@ -35,7 +35,7 @@ from ..util.jsonio import HierneatError, atomic_write_text, load_json_file, stri
 from ..util.geometry import forward_kinematics, quat_conj_rows, quat_mul_rows
 
 TRAJECTORY_FORMAT = "hierneat-trajectory/1"
-MAX_TRAJECTORY_BYTES = 512 * 1024 * 1024
+MAX_TRAJECTORY_BYTES = 256 * 1024 * 1024
 EVENT_TYPES = ("push", "fsm")
 QUAT_NORM_TOLERANCE = 1e-3
 

@@ -44,7 +44,7 @@ from .settings import MAX_SEED, MODULE_NEAT, TRAINING_NEAT, SettingsError, Train
 from .settings import settings_differences
 
 CHECKPOINT_FORMAT = "hierneat-checkpoint/1"
-MAX_CHECKPOINT_BYTES = 512 * 1024 * 1024
+MAX_CHECKPOINT_BYTES = 256 * 1024 * 1024
 
 
 def derive_seed(*parts) -> int:

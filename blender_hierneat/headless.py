@@ -366,6 +366,9 @@ def run(args) -> int:
     needs_arm = args.export_rig or args.train or args.bake or args.export or args.render
     arm = choose_armature(args.armature) if needs_arm else None
     if args.export_rig:
+        if not args.export_rig.lower().endswith((".json", ".xml")):
+            raise HeadlessError(f"--export-rig {args.export_rig}: the file name must end in .json (RigSpec) "
+                                f"or .xml (MuJoCo model)")
         call(bpy.ops.hierneat.export_mjcf, "export rig", filepath=os.path.abspath(args.export_rig))
         print(f"wrote {os.path.abspath(args.export_rig)}", flush=True)
     controller = os.path.abspath(args.controller) if args.controller else ""

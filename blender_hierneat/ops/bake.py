@@ -100,6 +100,22 @@ def _fill(fc, frames: np.ndarray, values: np.ndarray) -> None:
     fc.update()
 
 
+def check_bake_target(armature_obj: Optional[bpy.types.Object], bones, what: str) -> None:
+    """Raise TrajectoryError unless ``what`` (driving ``bones``) can be baked onto ``armature_obj``:
+    an armature of this file (a linked one would not keep the action on save) with all those bones."""
+    if armature_obj is None or armature_obj.type != "ARMATURE":
+        raise TrajectoryError("bake needs an armature object")
+    if armature_obj.library is not None:
+        raise TrajectoryError(f"armature {armature_obj.name!r} is linked from {armature_obj.library.filepath!r}: "
+                              f"a bake on it would not be saved; make it local (Object > Relations > Make Local) "
+                              f"or add a library override (Object > Library Override > Make) first")
+    missing = [b for b in bones if b not in armature_obj.pose.bones]
+    if missing:
+        shown = ", ".join(missing[:8]) + (f" and {len(missing) - 8} more" if len(missing) > 8 else "")
+        raise TrajectoryError(f"armature {armature_obj.name!r} has no bone(s) {shown} that {what} drives "
+                              f"({len(missing)} of its {len(bones)} bones are missing: another rig?)")
+
+
 def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_start: Optional[int] = None,
                     frame_end: Optional[int] = None, fps: Optional[float] = None,
                     scene: Optional[bpy.types.Scene] = None) -> bpy.types.Action:
@@ -112,17 +128,12 @@ def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_s
     objects work). Other pose bones are reset to rest so they do not add to it.
     Raises TrajectoryError when a bone is missing or nothing is left to key.
     """
-    if armature_obj is None or armature_obj.type != "ARMATURE":
-        raise TrajectoryError("bake needs an armature object")
+    check_bake_target(armature_obj, [b.bone for b in traj.bodies], "the trajectory")
     scene = scene or bpy.context.scene
     frame_start = scene.frame_start if frame_start is None else int(frame_start)
     frame_end = scene.frame_end if frame_end is None else int(frame_end)
     fps = scene_fps(scene) if fps is None else float(fps)
     pose = armature_obj.pose
-    missing = [b.bone for b in traj.bodies if b.bone not in pose.bones]
-    if missing:
-        raise TrajectoryError(f"armature {armature_obj.name!r} has no bone(s) {', '.join(missing)} "
-                              f"that the trajectory drives")
     if traj.frame_count == 0:
         raise TrajectoryError("the trajectory has no frames")
     frames, pos = sample_frames(traj, frame_start, frame_end, fps)

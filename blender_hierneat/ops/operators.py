@@ -172,6 +172,8 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
                 if not path:
                     raise RigError("no controller: train one, or choose a controller file in the panel")
                 ctl = playback_mod.load_controller(resolve_path(path, "controller file"))
+                bake_mod.check_bake_target(arm, [b.bone for b in ctl.spec.bodies],   # before simulating
+                                           f"the controller (trained on rig {ctl.spec.name!r})")
                 enabled = enabled_modules(pb, ctl.module_names())
                 target = pb.reach_target if pb.reach else None
                 traj, result = playback_mod.play_for_scene(scene, arm, ctl, enabled=enabled, pushes=pb.pushes,

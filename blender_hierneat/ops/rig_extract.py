@@ -18,7 +18,7 @@ import bpy
 import numpy as np
 
 from ..sim.rig.armature import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone, RigMeta,
-                                   orthonormal_bone_frame, rigspec_from_armature)
+                                   NOT_FINITE_BONE, orthonormal_bone_frame, rigspec_from_armature)
 from ..sim.rig.spec import RigError, RigSpec
 from .rig_create import BONE_META_KEY, RIG_META_KEY
 
@@ -112,6 +112,8 @@ def armature_data(context: bpy.types.Context, arm_obj: bpy.types.Object,
             ml = np.array(b.matrix_local, dtype=np.float64)
             m = mw @ ml
             try:
+                if not np.all(np.isfinite(m)):
+                    raise RigError(NOT_FINITE_BONE)
                 rot, uniform = orthonormal_bone_frame(m[:3, :3])
             except RigError as exc:
                 raise RigError(f"armature {arm_obj.name!r}, bone {b.name!r}: {exc}") from None

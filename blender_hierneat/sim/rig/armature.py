@@ -563,8 +563,9 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
         raise RigError(f"armature {data.name!r}: {len(kept)} bones would become bodies, more than {MAX_BODIES} "
                        f"(the first beyond the limit: {kept[MAX_BODIES]!r}); merge bones (Merge Fingers, untick "
                        f"Deform on extra bones) so the character has at most {MAX_BODIES} bodies")
-    for n in kept:
-        if not by_name[n].length > 1e-6:
+    longest = max(by_name[n].length for n in kept)
+    for n in kept:   # Blender keeps a bone whose tail was put on its head a few micrometres long
+        if not by_name[n].length > 1e-4 * longest:
             raise RigError(f"bone {n!r} has zero length (its head and tail are at the same point); give it a "
                            f"length, or untick Deform on it if it is not a body")
     body_of_bone = {b.name: kept_ancestor(b.name) for b in bones}
@@ -733,6 +734,9 @@ def _resolve_roles(bones: list[RawBone], kept: list[str], body_of_bone: dict[str
     return out
 
 
+NOT_FINITE_BONE = "its head, tail or roll is not a finite number (NaN or Infinity); fix the bone in Edit Mode"
+
+
 def orthonormal_bone_frame(m3: np.ndarray) -> tuple[np.ndarray, bool]:
     """A scaled/sheared 3x3 bone matrix -> ``(rotation, was_uniform)``.
 
@@ -741,7 +745,9 @@ def orthonormal_bone_frame(m3: np.ndarray) -> tuple[np.ndarray, bool]:
     """
     m3 = np.asarray(m3, float)
     det = float(np.linalg.det(m3))
-    if not math.isfinite(det) or abs(det) < 1e-18:
+    if not np.all(np.isfinite(m3)):
+        raise RigError(NOT_FINITE_BONE)
+    if abs(det) < 1e-18:
         raise RigError("bone matrix is degenerate (zero scale)")
     if det < 0:
         raise RigError("the armature is mirrored (negative scale); apply the scale (Ctrl+A) first")

@@ -25,14 +25,28 @@ def register_main() -> None:
         module = importlib.import_module(f".{name}", __name__)
         module.register()
         _registered.append(module)
+    _drop_mp_main_alias()
+
+
+def _drop_mp_main_alias() -> None:
+    """neat-python imports multiprocessing, which aliases ``sys.modules['__mp_main__']`` to the
+    ``__main__`` of that moment; Blender (3.4 measured) frees that module before it disables the
+    add-ons at quit, and walking ``sys.modules`` then crashes Blender (segfault). The alias only
+    serves multiprocessing's spawned children, which Blender never starts from here."""
+    import sys
+
+    if sys.modules.get("__mp_main__") is not None and sys.modules.get("__mp_main__") is sys.modules.get("__main__"):
+        del sys.modules["__mp_main__"]
 
 
 def register() -> None:
     deps.register(on_installed=register_main)
-    if not deps.missing_modules():
+    missing = deps.missing_modules()
+    _drop_mp_main_alias()
+    if not missing:
         register_main()
     else:
-        print(f"HierNEAT: missing {', '.join(deps.missing_modules())} for Python {deps.PYVER}; "
+        print(f"HierNEAT: missing {', '.join(missing)} for Python {deps.PYVER}; "
               f"Edit > Preferences > Add-ons > HierNEAT > Install Dependencies", flush=True)
 
 

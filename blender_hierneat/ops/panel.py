@@ -16,6 +16,7 @@ import bpy
 from ..sim.rig.spec import ROLE_NAMES
 from ..sim.training.jobs import can_resume
 from .props import MODULES
+from .training import module_history
 
 
 def _armature(context: bpy.types.Context):
@@ -34,25 +35,35 @@ def _browser_path(path: str) -> str:
     return bpy.path.abspath(path)
 
 
+# Role -> the short label the panel shows at the default sidebar width (the tooltip has the full name).
+ROLE_SHORT = {"pelvis": "Pelvis", "head": "Head", "left_foot": "Foot L", "right_foot": "Foot R",
+              "left_toes": "Toes L", "right_toes": "Toes R", "right_hand": "Hand R",
+              "right_shoulder": "Shoulder R"}
+# Functions (layout, context) drawn at the end of the Rig section, e.g. the rig export report.
+RIG_REPORT_DRAWERS: list = []
+
+
 def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     rig = context.scene.hierneat.rig
     col = layout.column(align=True)
-    col.prop(rig, "rig_file")
+    col.prop(rig, "rig_file", text="")
     col.operator("hierneat.add_humanoid", icon="ARMATURE_DATA")
     arm = _armature(context)
     box = layout.box()
     header = box.row()
     header.label(text="Roles", icon="BONE_DATA")
     header.operator("hierneat.guess_roles", text="Guess", icon="VIEWZOOM")
+    grid = box.column(align=True)
     for role in ROLE_NAMES:
+        row = grid.split(factor=0.36, align=True)
+        row.label(text=ROLE_SHORT.get(role, role))
         if arm is not None:
-            box.prop_search(rig, f"role_{role}", arm.data, "bones")
+            row.prop_search(rig, f"role_{role}", arm.data, "bones", text="")
         else:
-            box.prop(rig, f"role_{role}")
+            row.prop(rig, f"role_{role}", text="")
     col = layout.column(align=True)
     col.prop(rig, "deform_only")
     col.prop(rig, "merge_fingers")
-    col.prop(rig, "keep_twist_bones")
     col.prop(rig, "visual_meshes")
     col.prop(rig, "total_mass")
     col = layout.column(align=True)
@@ -60,7 +71,28 @@ def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     op = col.operator("hierneat.export_mjcf", icon="EXPORT")
     op.filepath = _browser_path(rig.mjcf_path)
     if arm is None:
-        layout.label(text="Select an armature to export", icon="INFO")
+        layout.label(text="Select an armature", icon="INFO")
+    for drawer in RIG_REPORT_DRAWERS:
+        drawer(layout, context)
+
+
+def wrap_width(context: bpy.types.Context, margin: int = 36) -> int:
+    """Characters of label text that fit across the sidebar as it is now (about 7 px a character)."""
+    region = getattr(context, "region", None)
+    width = getattr(region, "width", 0) or 229
+    scale = getattr(getattr(context.preferences, "system", None), "ui_scale", 1.0) or 1.0
+    return max(16, int((width - margin) / (7.0 * scale)))
+
+
+def draw_wrapped(layout: bpy.types.UILayout, context: bpy.types.Context, text: str, icon: str = "NONE",
+                 limit: int = 0) -> None:
+    """``text`` as labels wrapped to the sidebar's width (never cut), the icon on the first line."""
+    lines = _wrap(text, wrap_width(context))
+    if limit and len(lines) > limit:
+        lines = lines[:limit - 1] + [" ".join(lines[limit - 1:])[:wrap_width(context) - 1] + "…"]
+    col = layout.column(align=True)
+    for i, line in enumerate(lines):
+        col.label(text=line, icon=icon if i == 0 else ("BLANK1" if icon != "NONE" else "NONE"))
 
 
 def format_seconds(seconds: float) -> str:
@@ -81,7 +113,6 @@ def draw_training(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
     running = job.state == "RUNNING"
     col = layout.column(align=True)
     col.enabled = not running
-    col.label(text="Modules to evolve")
     row = col.row(align=True)
     for m in MODULES:
         row.prop(tr, f"train_{m}", toggle=True)
@@ -89,49 +120,76 @@ def draw_training(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
     col = layout.column(align=True)
     col.enabled = not running
     col.prop(tr, "population")
-    col.prop(tr, "generations", text="Generations (0: default)")
+    col.prop(tr, "generations")
     col.prop(tr, "seed")
     if running:
-        layout.operator("hierneat.train_cancel", icon="CANCEL")
+        row = layout.row()
+        row.enabled = not job.cancelling
+        row.operator("hierneat.train_cancel", text="Cancelling..." if job.cancelling else "Cancel Training",
+                     icon="CANCEL")
     else:
         row = layout.row(align=True)
         row.operator("hierneat.train", icon="PLAY")
         if job.state in ("CANCELLED", "FAILED") and can_resume(job.folder):
             op = row.operator("hierneat.train", text="Resume", icon="FILE_REFRESH")
             op.resume = job.folder
-    if job.state == "IDLE":
-        return
-    box = layout.box()
-    if job.module:
-        box.label(text=f"Module {job.module} ({job.module_index + 1}/{max(job.module_count, 1)})", icon="NETWORK_DRIVE")
-        box.label(text=f"Generation {job.generation}/{job.generations}")
-        best = f"Best fitness {_number(job.best)}"
+    if job.state != "IDLE":
+        draw_job(layout.box(), context, job)
+
+
+def draw_job(box: bpy.types.UILayout, context: bpy.types.Context, job) -> None:
+    """The followed job: module, generation, best fitness, progress (once), times, finished modules,
+    message (wrapped, whole) and the trained controller."""
+    running = job.state == "RUNNING"
+    col = box.column(align=True)
+    if job.module and (running or not module_history()):          # finished: the module list below says it
+        col.label(text=f"{job.module} ({job.module_index + 1}/{max(job.module_count, 1)})", icon="NETWORK_DRIVE")
+        col.label(text=f"Generation {job.generation}/{job.generations}")
+        best = f"Best {_number(job.best)}"
         if job.fitness_max == job.fitness_max:
             best += f" of {job.fitness_max:.0f}"
-        box.label(text=best)
-    text = f"{job.progress * 100:.0f}%"
-    if hasattr(box, "progress"):                       # Blender 4.0+
-        box.progress(factor=job.progress, type="BAR", text=text)
+        col.label(text=best)
+    if hasattr(col, "progress"):                       # Blender 4.0+
+        col.progress(factor=job.progress, type="BAR", text=f"{int(round(job.progress * 100))}%")
     else:
-        box.prop(job, "progress", text=text, slider=True)
-    times = f"Elapsed {format_seconds(job.elapsed)}"
+        col.prop(job, "percent", text="", slider=True)
+    col.label(text=f"Elapsed {format_seconds(job.elapsed)}", icon="TIME")
     if running:
-        times += f", about {format_seconds(job.remaining)} left" if job.remaining >= 0 else ", estimating..."
-    box.label(text=times, icon="TIME")
+        col.label(text=f"About {format_seconds(job.remaining)} left" if job.remaining >= 0 else "Estimating time left",
+                  icon="BLANK1")
+    done = _finished_modules(job)
+    if done:
+        sub = box.column(align=True)
+        for name, gens, best in done:
+            sub.label(text=f"{name} {gens} gen, best {_number(best)}", icon="CHECKMARK")
     icon = {"DONE": "CHECKMARK", "CANCELLED": "CANCEL", "FAILED": "ERROR"}.get(job.state, "INFO")
     if job.message:
-        for i, line in enumerate(_wrap(job.message, 48)[:6]):
-            box.label(text=line, icon=icon if i == 0 else "BLANK1")
+        draw_wrapped(box, context, job.message, icon=icon)
     elif job.state == "DONE":
-        box.label(text="Finished; the controller is set below", icon=icon)
+        draw_wrapped(box, context, "Finished", icon=icon)
     if job.controller:
-        box.label(text=f"Controller: {os.path.basename(job.controller)}", icon="FILE")
+        draw_wrapped(box, context, f"Controller: {os.path.basename(job.controller)}", icon="FILE")
+        pb = context.scene.hierneat.playback
+        current = os.path.abspath(bpy.path.abspath(pb.controller_path)) if pb.controller_path else ""
+        if current != os.path.abspath(job.controller):
+            box.operator("hierneat.use_trained_controller", icon="IMPORT")
+
+
+def _finished_modules(job) -> list:
+    """(module, generations, best) of the modules before the current one, each from its own events."""
+    out = []
+    for name, rows in module_history().items():
+        if name == job.module and job.state == "RUNNING":
+            continue
+        best = next((b for _, b, _ in reversed(rows) if b is not None), None)
+        out.append((name, rows[-1][0], float("nan") if best is None else float(best)))
+    return out
 
 
 def _wrap(text: str, width: int) -> list[str]:
     import textwrap
 
-    return textwrap.wrap(text, width) or [""]
+    return textwrap.wrap(text, width, break_long_words=True, break_on_hyphens=False) or [""]
 
 
 def _controller_modules(path: str) -> tuple[list[str], str]:
@@ -160,7 +218,7 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
         path = pb.controller_path or context.window_manager.hierneat_job.controller
         names, why = _controller_modules(path)
         if why:
-            col.label(text=why, icon="INFO")
+            draw_wrapped(col, context, why, icon="INFO")
         else:
             row = col.row(align=True)
             bases = [n[len("baseline_"):] if n.startswith("baseline_") else n for n in names]
@@ -168,7 +226,7 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
                 if m in bases:
                     row.prop(pb, f"use_{m}", toggle=True)
             if any(n.startswith("baseline_") for n in names):
-                col.label(text="Baseline controller: one network", icon="INFO")
+                col.label(text="Baseline: one network", icon="INFO")
         col = layout.column(align=True)
         col.prop(pb, "pushes")
         col.prop(pb, "reach")

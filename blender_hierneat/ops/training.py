@@ -25,7 +25,7 @@ from typing import Optional
 
 import bpy
 from bpy.app.handlers import persistent
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from ..sim.neat.genome import ControllerError
 from ..sim.rig.spec import RigError
@@ -39,6 +39,10 @@ STATES = (("IDLE", "Idle", ""), ("RUNNING", "Running", ""), ("DONE", "Done", "")
 
 _active: Optional[jobs.Job] = None          # the job the panel follows
 _active_scene: str = ""                     # the scene that started it (gets its controller)
+# module -> [(generation, best, fitness max)] of the followed job, each entry from its own event
+# (one poll can hold one module's last generation and the next one's first)
+_history: dict = {}
+CANCELLING_MESSAGE = "cancelling: the worker saves the best controller so far"
 
 
 # ------------------------------------------------------------------ preferences (in .deps)
@@ -70,16 +74,31 @@ class HIERNEAT_PG_job(bpy.types.PropertyGroup):
     best: FloatProperty(name="Best Fitness", default=float("nan"))
     fitness_max: FloatProperty(name="Fitness Max", default=float("nan"))
     progress: FloatProperty(name="Progress", subtype="FACTOR", min=0.0, max=1.0)
+    percent: IntProperty(name="Progress", subtype="PERCENTAGE", min=0, max=100,
+                         description="Generations done over all modules")
     elapsed: FloatProperty(name="Elapsed", unit="TIME_ABSOLUTE")
     remaining: FloatProperty(name="Remaining", default=-1.0)
     message: StringProperty(name="Message")
     folder: StringProperty(name="Job Folder", subtype="DIR_PATH")
     controller: StringProperty(name="Controller", subtype="FILE_PATH")
     pid: IntProperty(name="Worker PID")
+    cancelling: BoolProperty(name="Cancelling", description="Cancel was asked; the worker has not gone yet")
 
 
 def active_job() -> Optional[jobs.Job]:
     return _active
+
+
+def module_history() -> dict:
+    """``{module: [(generation, best, fitness max)]}`` of the followed job so far."""
+    return _history
+
+
+def _record(st: jobs.JobStatus) -> None:
+    for ev in st.events:
+        if ev.get("type") == "generation" and ev.get("module"):
+            _history.setdefault(ev["module"], []).append(
+                (int(ev.get("generation", 0)) + 1, ev.get("best"), ev.get("fitness_max")))
 
 
 def _sync(wm: bpy.types.WindowManager, job: jobs.Job, st: jobs.JobStatus) -> None:
@@ -93,26 +112,49 @@ def _sync(wm: bpy.types.WindowManager, job: jobs.Job, st: jobs.JobStatus) -> Non
     s.best = float("nan") if st.best is None else float(st.best)
     s.fitness_max = float("nan") if st.fitness_max is None else float(st.fitness_max)
     s.progress = float(st.progress)
+    s.percent = int(round(100 * st.progress))
     s.elapsed = float(st.elapsed)
     s.remaining = -1.0 if st.remaining is None else float(st.remaining)
-    s.message = st.message
+    s.cancelling = job.cancel_time is not None and not st.finished
+    s.message = CANCELLING_MESSAGE if s.cancelling else st.message
     s.folder = job.folder
     s.controller = st.controller or ""
     s.pid = job.pid
 
 
-def _adopt_controller(path: str) -> None:
+def blend_relative(path: str) -> str:
+    """``//...`` for a path next to a saved .blend (it moves with the file), else the path as it is."""
+    if bpy.data.filepath and path and not path.startswith("//"):
+        try:
+            return bpy.path.relpath(path)
+        except ValueError:                     # another drive (Windows)
+            return path
+    return path
+
+
+def _offer_controller(path: str) -> bool:
+    """A finished job's controller becomes the scene's playback controller only if the user had
+    none, or had the one an earlier job of this session set; otherwise the panel offers it
+    (Use Trained Controller). Returns whether it was set."""
     scene = bpy.data.scenes.get(_active_scene) if _active_scene else None
     scene = scene or bpy.context.scene
     if scene is None or not hasattr(scene, "hierneat"):
-        return
-    rel = path
-    if bpy.data.filepath:
-        try:
-            rel = bpy.path.relpath(path)       # '//hierneat_jobs/...' moves with the .blend
-        except ValueError:                     # another drive (Windows)
-            rel = path
-    scene.hierneat.playback.controller_path = rel
+        return False
+    pb = scene.hierneat.playback
+    current = bpy.path.abspath(pb.controller_path) if pb.controller_path else ""
+    if current and os.path.abspath(current) not in _set_by_training:
+        return False
+    use_controller(scene, path)
+    return True
+
+
+_set_by_training: set = set()       # controller files this session's jobs put into a scene
+
+
+def use_controller(scene: bpy.types.Scene, path: str) -> None:
+    """Make ``path`` the scene's playback controller (kept relative to a saved .blend)."""
+    _set_by_training.add(os.path.abspath(path))
+    scene.hierneat.playback.controller_path = blend_relative(path)
     scene.hierneat.playback.source = "CONTROLLER"
 
 
@@ -128,16 +170,17 @@ def check_active_job(wm: Optional[bpy.types.WindowManager] = None) -> tuple[Opti
     was_finished = job.status.finished
     st = jobs.poll_job(job)
     wm = wm or bpy.context.window_manager
+    _record(st)
     if wm is not None:
         _sync(wm, job, st)
     if not st.finished or was_finished:
         return st, None
-    if st.controller:
-        _adopt_controller(st.controller)
+    used = _offer_controller(st.controller) if st.controller else False
+    offer = "" if used or not st.controller else "; Use Trained Controller in the panel to play it"
     if st.state == jobs.DONE:
-        return st, ({"INFO"}, f"training finished: {', '.join(st.modules)} -> {st.controller}")
+        return st, ({"INFO"}, f"training finished: {', '.join(st.modules)} -> {st.controller}{offer}")
     if st.state == jobs.CANCELLED:
-        return st, ({"WARNING"}, f"training {st.message}" + (f" ({st.controller})" if st.controller else ""))
+        return st, ({"WARNING"}, f"training {st.message}" + (f" ({st.controller})" if st.controller else "") + offer)
     return st, ({"ERROR"}, f"training failed: {st.message}")
 
 
@@ -182,6 +225,18 @@ def _job_base_folder() -> str:
     return tempfile.mkdtemp(prefix="hierneat_jobs_")
 
 
+def _follow(context: bpy.types.Context, job: jobs.Job) -> None:
+    """Make ``job`` the one the panel follows (its history starts from the events it has)."""
+    global _active, _active_scene
+    _active, _active_scene = job, context.scene.name
+    _history.clear()
+    for stage, seconds in job.stage_seconds.items():      # a resumed job: generations before the resume
+        for i, _ in enumerate(seconds):
+            _history.setdefault(stage, []).append((i + 1, None, None))
+    _sync(context.window_manager, job, job.status)
+    _start_timer()
+
+
 class HIERNEAT_OT_train(bpy.types.Operator):
     """Evolve a controller for the active armature in a background process (Blender stays responsive)"""
 
@@ -211,7 +266,6 @@ class HIERNEAT_OT_train(bpy.types.Operator):
         return True
 
     def execute(self, context: bpy.types.Context) -> set:
-        global _active, _active_scene
         if self.resume:
             return self._resume(context)
         try:
@@ -238,16 +292,13 @@ class HIERNEAT_OT_train(bpy.types.Operator):
             traceback.print_exc()
             self.report({"ERROR"}, f"HierNEAT internal error ({type(exc).__name__}: {exc}); see the console")
             return {"CANCELLED"}
-        _active, _active_scene = job, context.scene.name
-        _sync(context.window_manager, job, job.status)
-        _start_timer()
+        _follow(context, job)
         mode = "baseline" if request.baseline else "hierarchical"
-        self.report({"INFO"}, f"training {', '.join(modules)} ({mode}, population {request.population}) "
-                              f"in {folder}, worker pid {job.pid}")
+        deps.report("INFO", f"training started: {', '.join(modules)} ({mode}, population {request.population}) "
+                            f"in {folder}, worker pid {job.pid}")
         return {"FINISHED"}
 
     def _resume(self, context: bpy.types.Context) -> set:
-        global _active, _active_scene
         try:
             interpreter, workers = job_preferences(context)
             folder = os.path.abspath(bpy.path.abspath(self.resume))
@@ -255,11 +306,9 @@ class HIERNEAT_OT_train(bpy.types.Operator):
         except (ControllerError, ValueError, OSError, KeyError, TypeError) as exc:
             self.report({"ERROR"}, f"cannot resume: {exc}")
             return {"CANCELLED"}
-        _active, _active_scene = job, context.scene.name
-        _sync(context.window_manager, job, job.status)
-        _start_timer()
-        self.report({"INFO"}, f"resuming {folder} at {job.status.module} generation {job.status.generation}, "
-                              f"worker pid {job.pid}")
+        _follow(context, job)
+        deps.report("INFO", f"training resumed: {folder} at {job.status.module} generation "
+                            f"{job.status.generation}, worker pid {job.pid}")
         return {"FINISHED"}
 
 
@@ -276,8 +325,29 @@ class HIERNEAT_OT_train_cancel(bpy.types.Operator):
 
     def execute(self, context: bpy.types.Context) -> set:
         jobs.cancel_job(_active)
-        context.window_manager.hierneat_job.message = "cancelling: the worker saves the best controller so far"
-        self.report({"INFO"}, "cancelling training; the best controller so far is kept")
+        state = context.window_manager.hierneat_job
+        state.cancelling, state.message = True, CANCELLING_MESSAGE
+        redraw_sidebars()
+        deps.report("INFO", "cancelling training; the best controller so far is kept")
+        return {"FINISHED"}
+
+
+class HIERNEAT_OT_use_trained_controller(bpy.types.Operator):
+    """Play the controller the last training job wrote (instead of the file chosen in Playback)"""
+
+    bl_idname = "hierneat.use_trained_controller"
+    bl_label = "Use Trained Controller"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        path = context.window_manager.hierneat_job.controller
+        return bool(path) and os.path.isfile(path)
+
+    def execute(self, context: bpy.types.Context) -> set:
+        path = context.window_manager.hierneat_job.controller
+        use_controller(context.scene, path)
+        self.report({"INFO"}, f"playback controller: {path}")
         return {"FINISHED"}
 
 
@@ -312,7 +382,7 @@ def _on_load_pre(*_args) -> None:
 
 
 CLASSES = (HIERNEAT_PG_job, HIERNEAT_OT_train, HIERNEAT_OT_train_cancel,
-           HIERNEAT_OT_train_poll)
+           HIERNEAT_OT_use_trained_controller, HIERNEAT_OT_train_poll)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
 
 

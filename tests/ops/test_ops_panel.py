@@ -29,9 +29,11 @@ class RecordingLayout:
     def column(self, **kw):
         return self
 
-    row = box = column
+    row = box = split = column
 
     def label(self, *, text="", icon="NONE"):
+        # the default sidebar (229 px) holds this many characters: nothing may be cut
+        assert len(text) <= panel.wrap_width(bpy.context), f"label too long for the sidebar: {text!r}"
         self.log.append(("label", text))
 
     def progress(self, *, factor=0.0, type="BAR", text=""):
@@ -80,7 +82,8 @@ def test_training_section_draws_in_every_state(state):
     log = []
     panel.draw_training(RecordingLayout(log), bpy.context)
     ops = [x[1] for x in log if x[0] == "operator"]
-    assert ops == (["hierneat.train_cancel"] if state == "RUNNING" else ["hierneat.train"])
+    offered = ["hierneat.use_trained_controller"] if state in ("DONE", "CANCELLED") else []   # not set silently
+    assert ops == (["hierneat.train_cancel"] if state == "RUNNING" else ["hierneat.train"]) + offered
     labels = [x[1] for x in log if x[0] == "label"]
     props = [x[1] for x in log if x[0] == "prop"]
     assert {"train_posing", "train_standing", "train_reaching", "mode", "population", "generations", "seed"} <= set(props)
@@ -88,10 +91,43 @@ def test_training_section_draws_in_every_state(state):
         assert not any(x[0] == "progress" for x in log)
         return
     assert ("progress", "30%") in log
-    assert "Module standing (2/3)" in labels and "Generation 4/25" in labels and "Best fitness 123.4 of 600" in labels
-    assert ("Elapsed 1:15, about 3:10 left" if state == "RUNNING" else "Elapsed 1:15") in labels
+    assert "standing (2/3)" in labels and "Generation 4/25" in labels and "Best 123.4 of 600" in labels
+    assert "Elapsed 1:15" in labels and (("About 3:10 left" in labels) == (state == "RUNNING"))
+    assert [x for x in log if x[0] == "progress"] == [("progress", "30%")]           # drawn once
     if state == "FAILED":
         assert "training failed: boom" in labels
+
+
+def test_long_messages_wrap_whole_at_the_default_width():
+    job = bpy.context.window_manager.hierneat_job
+    job.state = "FAILED"
+    job.message = ("training failed: ValueError: unknown train setting 'no_such_setting' in "
+                   "/home/someone/projects/a_long_folder_name/settings.json (worker exit code 1)")
+    log = []
+    panel.draw_training(RecordingLayout(log), bpy.context)
+    text = " ".join(x[1] for x in log if x[0] == "label")
+    for word in job.message.split():
+        assert word in text or word in text.replace(" ", ""), word
+
+
+def test_finished_modules_each_from_their_own_events():
+    """One poll with posing's last generation, module_done and standing's first: posing keeps its own numbers."""
+    from blender_hierneat.ops import training
+
+    training._history.clear()
+    st = type("S", (), {})()
+    st.events = [{"type": "generation", "module": "posing", "generation": 2, "generations": 3, "best": 410.5},
+                 {"type": "module_done", "module": "posing"},
+                 {"type": "generation", "module": "standing", "generation": 0, "generations": 3, "best": 90.0}]
+    training._record(st)
+    job = bpy.context.window_manager.hierneat_job
+    job.state, job.module, job.module_index, job.module_count = "RUNNING", "standing", 1, 2
+    job.generation, job.generations, job.best = 1, 3, 90.0
+    log = []
+    panel.draw_training(RecordingLayout(log), bpy.context)
+    labels = [x[1] for x in log if x[0] == "label"]
+    assert "posing 3 gen, best 410.5" in labels and "Generation 1/3" in labels and "Best 90.0" in labels
+    training._history.clear()
 
 
 def test_playback_section_shows_only_the_controllers_modules(tmp_path):

@@ -1,6 +1,6 @@
 """Push-recovery curve and reach-accuracy map of a saved controller (docs/push_recovery.png, docs/reach_map.png).
 
-    .venv/bin/python benchmarks/robustness.py [--controller rigs/humanoid16_controller.json]
+    .venv/bin/python benchmarks/robustness.py [--controller blender_hierneat/rigs/humanoid16_controller.json]
         [--trials 50] [--json docs/robustness.json] [--from-json docs/robustness.json]
 
 Survival over 10 s against push impulse: pushes of 50-300 N for 0.1 or 0.2 s,
@@ -26,7 +26,8 @@ import numpy as np  # noqa: E402
 
 from blender_hierneat.sim.bench.robustness import PD_ALONE, push_survival, reach_map, reach_summary  # noqa: E402
 from blender_hierneat.sim.control.controller import Controller  # noqa: E402
-from blender_hierneat.sim.rig.spec import atomic_write_text  # noqa: E402
+from blender_hierneat.sim.rig.files import default_controller  # noqa: E402
+from blender_hierneat.sim.util.jsonio import atomic_write_text  # noqa: E402
 
 FORCES = [50, 100, 150, 200, 250, 300]
 DURATIONS = [0.1, 0.2]
@@ -143,7 +144,7 @@ def plot_reach(raw: dict, path: str) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--controller", default=os.path.join(ROOT, "rigs", "humanoid16_controller.json"))
+    ap.add_argument("--controller", default=default_controller())
     ap.add_argument("--trials", type=int, default=50, help="episodes per push point")
     ap.add_argument("--seed", type=int, default=500000, help="first episode seed (trial i uses seed + i)")
     ap.add_argument("--workers", type=int, default=0)

@@ -6,8 +6,9 @@ import pytest
 
 from blender_hierneat.sim.bench.robustness import PD_ALONE, push_survival, reach_map, reach_summary
 from blender_hierneat.sim.control.controller import Controller
+from conftest import RIGS
 
-PRETRAINED = os.path.join(os.path.dirname(__file__), "..", "rigs", "humanoid16_controller.json")
+PRETRAINED = os.path.join(RIGS, "humanoid16_controller.json")
 
 
 @pytest.fixture(scope="module")

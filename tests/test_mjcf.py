@@ -91,6 +91,48 @@ def test_home_pose_stands_on_the_floor_with_flat_feet(cm):
     assert d.sensordata[cm.sensor["head_pos"]][2] > 1.3
 
 
+def _floor_contacts(m, d):
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    return np.array([d.contact.pos[i] for i in range(d.ncon) if floor in (d.contact.geom1[i], d.contact.geom2[i])])
+
+
+def _hull_area(points):
+    """Area of the convex hull of points' (x, y) (monotone chain, then the shoelace formula)."""
+    pts = sorted(map(tuple, np.round(points[:, :2], 9)))
+
+    def half(seq):
+        h = []
+        for p in seq:
+            while len(h) >= 2 and np.cross(np.subtract(h[-1], h[-2]), np.subtract(p, h[-2])) <= 0:
+                h.pop()
+            h.append(p)
+        return h[:-1]
+
+    hull = np.array(half(pts) + half(pts[::-1]))
+    x, y = hull[:, 0], hull[:, 1]
+    return 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
+
+
+def test_soles_touch_at_their_distinct_corners_with_the_support_polygon_of_the_boxes():
+    """Sole points (the default): one contact per distinct bottom corner of the feet and toes
+    boxes (the toes' back corners are the feet's front ones): 12 instead of 16, the same polygon."""
+    from blender_hierneat.sim.physics.mjcf import SimSettings
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    polygons = {}
+    for soles in ("points", "boxes"):
+        c = compile_model(spec, SimSettings(sole_contacts=soles))
+        d = mujoco.MjData(c.model)
+        mujoco.mj_resetDataKeyframe(c.model, d, 0)
+        for _ in range(20):     # settle into the floor (contacts need penetration)
+            mujoco.mj_step(c.model, d)
+        pts = _floor_contacts(c.model, d)
+        assert len(pts) == d.ncon     # nothing but the soles on the floor
+        polygons[soles] = (len(pts), _hull_area(pts))
+    assert polygons["points"][0] == 12 and polygons["boxes"][0] == 16
+    assert polygons["points"][1] == pytest.approx(polygons["boxes"][1], rel=0.02)
+
+
 def test_rest_pose_held_by_pd_alone_stands(cm):
     """Pinned behaviour (README): targets at the rest pose, no controller, no pushes:
     the default humanoid stays upright for the whole 20 s with the centre of mass

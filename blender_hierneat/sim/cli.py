@@ -50,7 +50,7 @@ def cmd_bench_raw(args) -> int:
     from .bench.raw import run
 
     spec = _load_rig(args.rig)
-    print(json.dumps(run(spec, seconds=args.seconds, nbatch=args.batch)))
+    print(json.dumps(run(spec, seconds=args.seconds, nbatch=args.batch, compare_legacy=args.compare_legacy)))
     return 0
 
 
@@ -355,6 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rig")
     p.add_argument("--seconds", type=_positive_float, default=5.0, help="simulated seconds per rollout")
     p.add_argument("--batch", type=_positive_int, default=150, help="rollouts in the multi-thread measurement")
+    p.add_argument("--compare-legacy", action="store_true",
+                   help="also the standing rate with the physics before the elliptic cone and sole points")
     p.set_defaults(func=cmd_bench_raw)
     return ap
 

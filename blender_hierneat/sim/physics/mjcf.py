@@ -29,6 +29,10 @@ SENSOR_NAMES = (
 )
 
 
+# What settings added later meant before they existed (files that lack them are read this way).
+LEGACY_SIM_SETTINGS = {"cone": "pyramidal", "sole_contacts": "boxes"}
+
+
 @dataclass(frozen=True)
 class SimSettings:
     """Physics settings. Chosen by measurement (README): implicitfast at 5 ms
@@ -39,6 +43,12 @@ class SimSettings:
     control_hz: float = 50.0
     friction: float = 1.0
     iterations: int = 20
+    # Contact cost (measured, docs/training.md): an elliptic friction cone has 3 constraint rows
+    # a contact where the pyramid has 4; the soles touch the floor at "points" (one small sphere
+    # per distinct bottom corner of the feet and toes boxes: the toes' back corners are the feet's
+    # front corners, so 12 contacts instead of 16 with the same support polygon) or as "boxes".
+    cone: str = "elliptic"
+    sole_contacts: str = "points"
 
     @property
     def substeps(self) -> int:
@@ -51,13 +61,20 @@ class SimSettings:
 
     def to_dict(self) -> dict:
         return {"timestep": self.timestep, "integrator": self.integrator, "control_hz": self.control_hz,
-                "friction": self.friction, "iterations": self.iterations}
+                "friction": self.friction, "iterations": self.iterations, "cone": self.cone,
+                "sole_contacts": self.sole_contacts}
 
     @classmethod
     def from_dict(cls, d: dict) -> "SimSettings":
+        # a file written before a setting existed ran with that setting's old value
+        d = {**LEGACY_SIM_SETTINGS, **d}
         s = cls(**{k: d[k] for k in cls.__dataclass_fields__ if k in d})
         if s.integrator not in ("implicitfast", "implicit", "Euler", "RK4"):
             raise ValueError(f"unknown integrator {s.integrator!r}")
+        if s.cone not in ("elliptic", "pyramidal"):
+            raise ValueError(f"unknown friction cone {s.cone!r} (elliptic or pyramidal)")
+        if s.sole_contacts not in ("points", "boxes"):
+            raise ValueError(f"unknown sole_contacts {s.sole_contacts!r} (points or boxes)")
         if not (0 < s.timestep <= 0.05):
             raise ValueError(f"timestep {s.timestep!r} s is out of range (0, 0.05]")
         s.substeps  # noqa: B018 - validates the control rate
@@ -154,23 +171,75 @@ def build_mjcf(spec: RigSpec, settings: Optional[SimSettings] = None, *, with_me
     settings = settings or SimSettings()
     offset = -_collider_z_extent(spec, settings)[0]
     overlaps = rest_overlaps(spec, settings)
+    soles = sole_points(spec, settings) if settings.sole_contacts == "points" else {}
     return _build(spec, settings, root_z_offset=offset, with_meshes=with_meshes,
-                  exclude=[(o.body1, o.body2) for o in overlaps])
+                  exclude=[(o.body1, o.body2) for o in overlaps], soles=soles)
+
+
+# Collision bits. Floor: contype FLOOR, conaffinity 0. A collider: contype BODY, conaffinity
+# BODY | FLOOR, except the sole boxes when the soles touch at points (conaffinity BODY: they still
+# meet other bodies). A sole point is in no bit (out of the broad phase): an explicit <pair> with
+# the floor, with the geoms' contact parameters (measured 5 % cheaper a step than bits).
+BIT_BODY, BIT_FLOOR = 1, 2
+SOLE_POINT_RADIUS = 0.005   # m; the sphere's lowest point is the box corner
+SHARED_CORNER_TOL = 0.002   # m; corners of two sole boxes closer than this are one point (on the first)
+
+
+def _sole_bodies(spec: RigSpec) -> list[str]:
+    r = spec.roles
+    return [b for b in (r.left_foot, r.right_foot, r.left_toes, r.right_toes) if b]
+
+
+def sole_points(spec: RigSpec, settings: Optional[SimSettings] = None) -> dict[str, list[tuple]]:
+    """Per sole body (feet, then toes) whose first collider is a box: the centres (body frame, m) of
+    small spheres at the distinct bottom corners of the box in the home keyframe, where the soles
+    meet the floor. A corner shared with an earlier sole box (a toes box's back edge on its foot's
+    front edge) is kept once, on the earlier body, so the support polygon is that of the boxes."""
+    import mujoco
+
+    settings = settings or SimSettings()
+    model = mujoco.MjModel.from_xml_string(_build(spec, settings, root_z_offset=0.0, with_meshes=False))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    taken: list[np.ndarray] = []
+    out: dict[str, list[tuple]] = {}
+    for name in _sole_bodies(spec):
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{name}_col0")
+        if g < 0 or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
+            continue
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * model.geom_size[g]
+        world = data.geom_xpos[g] + corners @ data.geom_xmat[g].reshape(3, 3).T
+        bottom = world[np.argsort(world[:, 2], kind="stable")[:4]]
+        bmat = data.xmat[bid].reshape(3, 3)
+        pts = []
+        for c in bottom:
+            if any(np.linalg.norm(c - t) < SHARED_CORNER_TOL for t in taken):
+                continue
+            taken.append(c)
+            centre = (c + np.array([0.0, 0.0, SOLE_POINT_RADIUS]) - data.xpos[bid]) @ bmat
+            pts.append(tuple(round(float(v), 9) for v in centre))
+        out[name] = pts
+    return out
 
 
 def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_meshes: bool,
-           exclude: Sequence[tuple[str, str]] = ()) -> str:
+           exclude: Sequence[tuple[str, str]] = (), soles: Optional[dict] = None) -> str:
     roles = spec.roles
     root = ET.Element("mujoco", model=spec.name)
     _sub(root, "compiler", angle="radian", autolimits="true", inertiagrouprange="3 3")
     _sub(root, "option", timestep=settings.timestep, integrator=settings.integrator,
-         iterations=str(settings.iterations))
+         iterations=str(settings.iterations), cone=None if settings.cone == "pyramidal" else settings.cone)
     default = _sub(root, "default")
     _sub(default, "geom", friction=(settings.friction, 0.005, 0.0001), condim="3", solref="0.01 1")
     visual = _sub(default, "default", class_="visual")
     _sub(visual, "geom", contype="0", conaffinity="0", group="1", mass="0", rgba="0.85 0.8 0.7 1")
     collider_cls = _sub(default, "default", class_="collider")
-    _sub(collider_cls, "geom", group="3", rgba="0.3 0.5 0.8 0.35")
+    soles = soles or {}
+    # (MuJoCo's defaults where the bits change nothing: a model as written before they existed)
+    bits = settings.sole_contacts == "points"
+    _sub(collider_cls, "geom", group="3", rgba="0.3 0.5 0.8 0.35", contype=str(BIT_BODY) if bits else None,
+         conaffinity=str(BIT_BODY | BIT_FLOOR) if bits else None)
 
     asset = _sub(root, "asset")
     _sub(asset, "texture", name="grid", type="2d", builtin="checker", width="256", height="256",
@@ -185,7 +254,8 @@ def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_m
 
     world = _sub(root, "worldbody")
     _sub(world, "light", pos="0 -2 4", dir="0 0.5 -1", directional="true")
-    _sub(world, "geom", name="floor", type="plane", size="20 20 0.1", material="grid")
+    _sub(world, "geom", name="floor", type="plane", size="20 20 0.1", material="grid",
+         contype=str(BIT_FLOOR) if bits else None, conaffinity="0" if bits else None)
 
     elements: dict[str, ET.Element] = {}
     for b in spec.bodies:
@@ -203,7 +273,11 @@ def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_m
                  stiffness=d.stiffness if d.stiffness else None, springref="0" if d.stiffness else None)
         for i, c in enumerate(b.colliders):
             _sub(el, "geom", name=f"{b.name}_col{i}", class_="collider", type=c.type, size=c.size,
-                 pos=c.pos, quat=c.quat, mass=b.mass / len(b.colliders))
+                 pos=c.pos, quat=c.quat, mass=b.mass / len(b.colliders),
+                 conaffinity=str(BIT_BODY) if (i == 0 and b.name in soles) else None)
+        for i, centre in enumerate(soles.get(b.name, ())):
+            _sub(el, "geom", name=f"{b.name}_sole{i}", class_="collider", type="sphere", size=SOLE_POINT_RADIUS,
+                 pos=centre, mass="0", contype="0", conaffinity="0")
         if with_meshes and b.mesh is not None and b.mesh.faces:
             _sub(el, "geom", name=f"{b.name}_vis", class_="visual", type="mesh", mesh=f"{b.name}_mesh")
         if b.name in (roles.left_foot, roles.right_foot, roles.left_toes, roles.right_toes):
@@ -223,6 +297,10 @@ def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_m
             _sub(contact, "exclude", body1=b.parent, body2=b.name)
     for body1, body2 in exclude:  # named, so the model lists what rest_overlaps() found
         _sub(contact, "exclude", name=f"rest_overlap:{body1}:{body2}", body1=body1, body2=body2)
+    for name, centres in soles.items():
+        for i in range(len(centres)):
+            _sub(contact, "pair", geom1="floor", geom2=f"{name}_sole{i}", condim="3", solref="0.01 1",
+                 friction=(settings.friction, settings.friction, 0.005, 0.0001, 0.0001))
 
     act = _sub(root, "actuator")
     for _, d in spec.dofs:

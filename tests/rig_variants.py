@@ -43,6 +43,7 @@ def _as_user_rig(bones):
 
 
 def _build(bones, like, name, total_mass, **options):
+    options.setdefault("gains", "load")
     return build_rigspec(bones, like.roles, name=name, total_mass=total_mass, hand_site=like.hand_site,
                          notes=f"test variant {name}", **options)
 

@@ -74,11 +74,15 @@ def test_every_bone_with_geometry_becomes_a_body():
     assert [d.axis for d in spec.body("shin.L").dofs] == [(1.0, 0.0, 0.0)]
     assert len(spec.body("forearm.R").dofs) == 1 and len(spec.body("toe.R").dofs) == 1
     assert len(spec.body("thigh.L").dofs) == 3 and spec.body("hips").dofs == []
-    from blender_hierneat.sim.rig.build import GAIN_TABLE
+    from blender_hierneat.sim.rig.build import GAIN_TABLE, REFERENCE_LOAD, joint_loads
 
-    assert spec.body("shin.L").dofs[0].kp == GAIN_TABLE["knee"]
-    assert spec.body("thigh.L").dofs[0].kp == GAIN_TABLE["hip"]
-    assert spec.body("spine").dofs[0].kp == GAIN_TABLE["spine"]
+    table, _ = rigspec_from_armature(data_with(raw_bones()), ImportOptions(gains="table"))
+    assert table.body("shin.L").dofs[0].kp == GAIN_TABLE["knee"]
+    assert table.body("thigh.L").dofs[0].kp == GAIN_TABLE["hip"]
+    assert table.body("spine").dofs[0].kp == GAIN_TABLE["spine"]
+    # by default the gains follow the load each joint carries
+    load = joint_loads(spec)["shin.L"]
+    assert spec.body("shin.L").dofs[0].kp == round(GAIN_TABLE["knee"] * load / REFERENCE_LOAD["knee"], 3)
     # knee flexes backwards: with this roll (bone Z forward) that is a negative angle
     assert spec.body("shin.L").dofs[0].range == (-2.4, 0.0)
     assert spec.body("forearm.R").dofs[0].range == (0.0, 2.5)          # elbows flex forwards

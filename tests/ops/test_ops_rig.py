@@ -151,7 +151,10 @@ def test_mixamo_names_and_scale(tmp_path):
     assert "HeadTop_End" not in [b.name for b in spec.bodies]
     assert spec.roles.right_hand == "RightHand" and spec.body("RightHand").bone == "mixamorig:RightHand"
     assert spec.roles.left_toes == "LeftToeBase" and spec.roles.head == "Head"
-    assert len(spec.body("LeftLeg").dofs) == 1 and spec.body("LeftLeg").dofs[0].kp == 800.0
+    from blender_hierneat.sim.rig.build import GAIN_TABLE, REFERENCE_LOAD, joint_loads
+
+    knee = GAIN_TABLE["knee"] * joint_loads(spec)["LeftLeg"] / REFERENCE_LOAD["knee"]   # a knee's gain, to its load
+    assert len(spec.body("LeftLeg").dofs) == 1 and spec.body("LeftLeg").dofs[0].kp == round(knee, 3)
 
 
 # ------------------------------------------------------------------ bad scenes

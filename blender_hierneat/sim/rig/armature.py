@@ -219,6 +219,7 @@ class ImportOptions:
     fallback_radius: float = 0.25
     max_mesh_vertices: int = 5000   # a body's visual mesh above this is left out (its collider stays)
     masses: str = "human"           # "human": Winter's segment table for a humanoid; "volume": by collider volume
+    gains: str = "load"             # "load": kp scaled to the load each joint carries; "table": by joint kind
 
 
 # ------------------------------------------------------------------ roles
@@ -687,7 +688,8 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
         raise RigError(f"total mass {total:g} kg is not more than the masses already stored on bones "
                        f"({given:g} kg)")
     spec = build_rigspec(inputs, roles, name=rig_name, total_mass=total, hand_site=hand_site, notes=notes,
-                         fallback_radius=options.fallback_radius, masses=options.masses)
+                         fallback_radius=options.fallback_radius, masses=options.masses,
+                         gains=options.gains)
     for body, n in zip(spec.bodies, kept):
         body.bone = n      # build_rigspec validated the spec; the source bone names are non-empty strings
     spec.merged_bones = merges

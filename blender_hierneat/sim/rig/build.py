@@ -97,6 +97,22 @@ GAINS_SOURCE = (
     "foot 50-120 (ankle raised to 800 > m*g*h), toes 20; kv = 2*sqrt(kp); torques clamped to +-200 Nm; "
     "toes also carry a passive spring of 30 Nm/rad with damping 1 Nm*s/rad (paper)."
 )
+# Load-scaled gains (build_rigspec(gains="load")): the joint's load (Nm/rad) is the mass it
+# holds x g x the distance from the joint to that mass's centre at rest. A joint on the path
+# from the pelvis to a foot holds everything but its own subtree (the body standing on it);
+# any other joint holds its subtree; joints of one kind in series (a spine) all hold what the
+# lowest of them holds (a chain is as stiff as its weakest link). REFERENCE_LOAD is that load on the default humanoid's
+# most loaded joint of each kind (measured, tests/test_gains.py re-measures it), so
+# kp = GAIN_TABLE[kind] x load / REFERENCE_LOAD[kind] keeps the measured safety factor of the
+# default humanoid's gains (ankle 1.26, knee 2.2, hip 2.7, spine 3.1, neck 4.5, shoulder 11,
+# elbow 27) on a character of any size. Kinds without a reference use SAFETY_GENERIC.
+REFERENCE_LOAD = {"spine": 95.7, "neck": 8.92, "shoulder": 10.74, "elbow": 3.32, "hip": 110.0,
+                  "knee": 358.9, "ankle": 634.1, "toes": 0.0700}
+SAFETY_GENERIC = 10.0
+KP_FLOOR = 1.0                 # Nm/rad: the least gain a load-scaled joint gets
+GAIN_MODELS = ("table", "load")
+TORQUE_LIMIT = 200.0           # Nm: the clamp, raised only where a joint's load is above the reference
+
 # Distal, light joints need armature to stay stable at dt = 0.005 (measured).
 ARMATURE_TABLE = {"elbow": 0.1, "neck": 0.1, "toes": 0.1, "shoulder": 0.05, "ankle": 0.05}
 
@@ -198,7 +214,8 @@ def _collider_volume(c: Collider) -> float:
 
 def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
                   total_mass: Optional[float] = None, hand_site: Sequence[float] = (0, 0, 0),
-                  notes: str = "", fallback_radius: float = 0.25, masses: str = "human") -> RigSpec:
+                  notes: str = "", fallback_radius: float = 0.25, masses: str = "human",
+                  gains: str = "table") -> RigSpec:
     """Turn world-space bones into a validated RigSpec.
 
     ``bones`` parent-first. A bone without vertices gets a capsule along its
@@ -207,10 +224,16 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
     the given masses: ``masses="human"`` by Winter's segment table when the roles
     and tree make a humanoid (see anthropometry.py; otherwise by volume, and the
     notes say why), ``"volume"`` in proportion to collider volume (creatures).
-    ``hand_site`` is in the right-hand body's frame.
+    ``hand_site`` is in the right-hand body's frame. Gains: a DoF with ``kp`` keeps it; the
+    others get ``gains="table"``, GAIN_TABLE by the bone's kind (the default humanoid's), or
+    ``"load"``, scaled to the load the joint carries (see REFERENCE_LOAD; the torque limit rises
+    above TORQUE_LIMIT only where the load is above the reference, and the notes say where).
     """
     if masses not in MASS_MODELS:
         raise RigError(f"unknown mass model {masses!r}; use one of {', '.join(MASS_MODELS)}")
+    if gains not in GAIN_MODELS:
+        raise RigError(f"unknown gain model {gains!r}; use one of {', '.join(GAIN_MODELS)}")
+    scaled_dofs: list[tuple[str, str, str]] = []   # (body, dof, kind) whose kp comes from the load
     by_name = {}
     box_bodies = {getattr(roles, r) for r in BOX_ROLES}
     soles = _soles(bones, roles)
@@ -268,6 +291,8 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
                         faces=[tuple(int(i) for i in f) for f in np.asarray(bone.faces).reshape(-1, 3)])
         dofs = []
         for d in bone.dofs:
+            if d.kp is None and gains == "load":
+                scaled_dofs.append((bone.name, d.name, bone.kind))
             kp = d.kp if d.kp is not None else GAIN_TABLE.get(bone.kind, GAIN_TABLE["generic"])
             arm = d.armature if d.armature is not None else ARMATURE_TABLE.get(bone.kind, 0.01)
             dofs.append(Dof(name=d.name, axis=tuple(float(a) for a in d.axis),
@@ -304,4 +329,98 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
         notes = f"{notes} {how}.".strip()
     spec = RigSpec(name=name, bodies=bodies, roles=roles, hand_site=tuple(float(x) for x in hand_site),
                    gains_source=GAINS_SOURCE, notes=notes)
+    if scaled_dofs:
+        _scale_gains(spec, scaled_dofs)
     return spec.validate()
+
+
+def world_frames(spec: RigSpec) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every body's rest frame in the world (joint position, rotation), from the spec's chain."""
+    world: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for b in spec.bodies:
+        lp, lr = np.asarray(b.pos, float), quat_to_mat(b.quat)
+        if b.parent is None:
+            world[b.name] = (lp, lr)
+        else:
+            pp, pr = world[b.parent]
+            world[b.name] = (pp + pr @ lp, pr @ lr)
+    return world
+
+
+def joint_loads(spec: RigSpec, gravity: float = 9.81) -> dict[str, float]:
+    """The load (Nm/rad) on each non-root body's joint at rest: the mass it holds x g x the
+    distance from the joint to that mass's centre (see REFERENCE_LOAD). Centres of the bodies
+    are their first collider's centres (MuJoCo's, for one geom of uniform density)."""
+    world = world_frames(spec)
+    com = {b.name: world[b.name][0] + world[b.name][1] @ np.asarray(b.colliders[0].pos, float)
+           for b in spec.bodies}
+    mass = {b.name: b.mass for b in spec.bodies}
+    parent = {b.name: b.parent for b in spec.bodies}
+    subtree: dict[str, list[str]] = {b.name: [b.name] for b in spec.bodies}
+    for b in reversed(spec.bodies):
+        if b.parent is not None:
+            subtree[b.parent] += subtree[b.name]
+    support = set()
+    for foot in (spec.roles.left_foot, spec.roles.right_foot):
+        cur = foot
+        while cur is not None and cur != spec.roles.pelvis:
+            support.add(cur)
+            cur = parent[cur]
+    total = sum(mass.values())
+    centre = sum(mass[n] * com[n] for n in mass) / total
+    loads = {}
+    for b in spec.bodies[1:]:
+        m_sub = sum(mass[n] for n in subtree[b.name])
+        c_sub = sum(mass[n] * com[n] for n in subtree[b.name]) / m_sub
+        if b.name in support:
+            m, c = total - m_sub, (total * centre - m_sub * c_sub) / (total - m_sub)
+        else:
+            m, c = m_sub, c_sub
+        loads[b.name] = float(m * gravity * np.linalg.norm(c - world[b.name][0]))
+    return loads
+
+
+def _scale_gains(spec: RigSpec, dofs: Sequence[tuple[str, str, str]]) -> None:
+    """Set kp (and where needed the torque limit) of ``dofs`` from the joint loads."""
+    loads = joint_loads(spec)
+    parent = {b.name: b.parent for b in spec.bodies}
+    kind_of = {b: k for b, _, k in dofs}
+
+    def series_load(body: str) -> float:
+        """Joints of one kind in series (a spine, a neck and head, clavicle and shoulder) all hold
+        what the lowest holds: the largest load among this joint's same-kind ancestors and itself,
+        and its same-kind descendants."""
+        best, cur = loads[body], parent[body]
+        while cur is not None and kind_of.get(cur) == kind_of[body]:
+            best, cur = max(best, loads[cur]), parent[cur]
+        for other, k in kind_of.items():
+            up = parent[other]
+            while up is not None and kind_of.get(up) == k == kind_of[body]:
+                if up == body:
+                    best = max(best, loads[other])
+                    break
+                up = parent[up]
+        return best
+
+    raised = []
+    for body_name, dof_name, kind in dofs:
+        load = series_load(body_name)
+        d = next(d for d in spec.body(body_name).dofs if d.name == dof_name)
+        if kind in REFERENCE_LOAD:
+            ratio = load / REFERENCE_LOAD[kind]
+            d.kp = max(KP_FLOOR, GAIN_TABLE[kind] * ratio)
+            if ratio > 1.0:
+                d.torque_limit = TORQUE_LIMIT * ratio
+                raised.append(f"{dof_name} {d.torque_limit:.0f} Nm")
+        else:
+            d.kp = max(KP_FLOOR, SAFETY_GENERIC * load)
+        d.kp = float(round(d.kp, 3))
+    spec.gains_source = GAINS_SOURCE + LOAD_GAINS_SOURCE
+    if raised:
+        spec.notes = (f"{spec.notes} Torque limits raised above {TORQUE_LIMIT:g} Nm where the joint holds more "
+                      f"load than the default humanoid's (limit x load / reference): {', '.join(raised)}.").strip()
+
+
+LOAD_GAINS_SOURCE = (" Scaled to this character: kp = table kp x joint load / the default humanoid's load for the "
+                     "kind (load = mass held x g x lever arm to its centre at rest; kinds without a reference: "
+                     f"{SAFETY_GENERIC:g} x load), at least {KP_FLOOR:g} Nm/rad.")

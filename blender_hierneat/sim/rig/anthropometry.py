@@ -33,6 +33,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from ..util.geometry import forward_kinematics
 from .spec import RigError, Roles
 
 WINTER_SHARES = {
@@ -214,8 +215,6 @@ def human_masses(seg: Segmentation, volumes: dict, lengths: dict, total: float) 
 
 def spec_segments(spec) -> Segmentation:
     """human_segments for a RigSpec (joint positions from its rest frames)."""
-    from ..util.geometry import forward_kinematics
-
     xpos, _ = forward_kinematics(spec.bodies)
-    return human_segments([b.name for b in spec.bodies], [b.parent for b in spec.bodies],
-                          list(xpos), [b.length for b in spec.bodies], spec.roles)
+    return human_segments([b.name for b in spec.bodies], [b.parent for b in spec.bodies], list(xpos),
+                          [b.length for b in spec.bodies], spec.roles)

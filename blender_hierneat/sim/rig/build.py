@@ -19,7 +19,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..util.geometry import mat_to_quat
+from ..util.geometry import forward_kinematics, mat_to_quat, quat_to_mat
 from .anthropometry import MASS_MODELS, MASS_SOURCE, NotHumanoid, human_masses, human_segments
 from .spec import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
 
@@ -334,24 +334,12 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
     return spec.validate()
 
 
-def world_frames(spec: RigSpec) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Every body's rest frame in the world (joint position, rotation), from the spec's chain."""
-    world: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for b in spec.bodies:
-        lp, lr = np.asarray(b.pos, float), quat_to_mat(b.quat)
-        if b.parent is None:
-            world[b.name] = (lp, lr)
-        else:
-            pp, pr = world[b.parent]
-            world[b.name] = (pp + pr @ lp, pr @ lr)
-    return world
-
-
 def joint_loads(spec: RigSpec, gravity: float = 9.81) -> dict[str, float]:
     """The load (Nm/rad) on each non-root body's joint at rest: the mass it holds x g x the
     distance from the joint to that mass's centre (see REFERENCE_LOAD). Centres of the bodies
     are their first collider's centres (MuJoCo's, for one geom of uniform density)."""
-    world = world_frames(spec)
+    xpos, xquat = forward_kinematics(spec.bodies)
+    world = {b.name: (xpos[i], quat_to_mat(xquat[i])) for i, b in enumerate(spec.bodies)}
     com = {b.name: world[b.name][0] + world[b.name][1] @ np.asarray(b.colliders[0].pos, float)
            for b in spec.bodies}
     mass = {b.name: b.mass for b in spec.bodies}

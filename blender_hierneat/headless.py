@@ -13,7 +13,8 @@ Steps, each optional, run in this order:
   --add-humanoid              the default 16-body humanoid (into an empty scene unless a .blend is open)
   --add-target X Y Z [X Y Z]  an Empty "Target" there (moving to the second point over the frame range),
                               used as the reach target
-  --export-rig R.json|M.xml   the active armature as a RigSpec (.json) or MuJoCo model (.xml)
+  --export-rig R.json|M.xml   the active armature as a RigSpec (.json) or MuJoCo model (.xml); prints the
+                              export report (bodies, DoFs, merged bones, masses, PD-alone check)
   --train                     evolve a controller (--modules --population --generations --seed --baseline
                               --workers --settings); the worker runs as a subprocess, progress is printed
   --controller C.json         use this controller instead of training
@@ -371,6 +372,9 @@ def run(args) -> int:
                                 f"or .xml (MuJoCo model)")
         call(bpy.ops.hierneat.export_mjcf, "export rig", filepath=os.path.abspath(args.export_rig))
         print(f"wrote {os.path.abspath(args.export_rig)}", flush=True)
+        report = importlib.import_module(pkg.__name__ + ".ops.report_panel").current_report(bpy.context)
+        if report is not None:
+            print("\n".join(report.lines()), flush=True)
     controller = os.path.abspath(args.controller) if args.controller else ""
     if args.controller and not os.path.isfile(controller):
         raise HeadlessError(f"--controller: no file {controller}")

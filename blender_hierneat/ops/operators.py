@@ -23,6 +23,7 @@ from ..sim.neat.genome import ControllerError
 from . import bake as bake_mod
 from . import export as export_mod
 from . import playback as playback_mod
+from . import report_panel
 from .props import BLEND_RELATIVE, enabled_modules, import_options
 from .rig_create import build_armature
 from .rig_extract import extract_rigspec, find_armature
@@ -136,7 +137,11 @@ class HIERNEAT_OT_export_mjcf(bpy.types.Operator, ExportHelper):
             else:
                 atomic_write_text(path, build_mjcf_text(spec))
                 what = "MJCF"
-            self.report({"INFO"}, f"wrote {what} {path}: {len(spec.bodies)} bodies, {len(spec.dofs)} DoFs")
+            from ..sim.physics.report import export_report
+
+            report = export_report(spec, warnings)
+            report_panel.store_report(context, report)
+            self.report({"INFO"}, f"wrote {what} {path}: {report.headline()}; PD alone: {report.pd_line()}")
             return {"FINISHED"}
 
         return _run(self, go)

@@ -1,7 +1,7 @@
 """Command line: ``python -m blender_hierneat.sim <command> [options]``.
 
 Commands: ``mjcf`` (rig -> MuJoCo XML), ``simulate`` (the rest-pose humanoid
-held by PD alone), ``train``, ``evaluate``, ``play``, ``plot``, ``bench``,
+held by PD alone), ``report`` (the export report of a rig), ``train``, ``evaluate``, ``play``, ``plot``, ``bench``,
 ``bench-raw`` (MuJoCo throughput on the model), ``demo`` (the main job).
 """
 
@@ -43,6 +43,14 @@ def cmd_simulate(args) -> int:
     cm = compile_model(spec)
     result = rest_pose_stand(cm, seconds=args.seconds)
     print(json.dumps(result))
+    return 0
+
+
+def cmd_report(args) -> int:
+    from .physics.report import export_report
+
+    report = export_report(_load_rig(args.rig), seconds=args.seconds)
+    print(report.to_json() if args.json else "\n".join(report.lines()))
     return 0
 
 
@@ -281,6 +289,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rig")
     p.add_argument("--seconds", type=_positive_float, default=20.0)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("report", help="the export report of a rig: bodies, DoFs, merged bones, masses, "
+                                      "and whether it stands under PD alone")
+    p.add_argument("--rig")
+    p.add_argument("--seconds", type=float, default=20.0, help="length of the PD-alone check (s)")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of text")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("train", help="evolve a controller (hierarchical by default)")
     p.add_argument("--rig")

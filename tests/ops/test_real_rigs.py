@@ -142,3 +142,46 @@ def test_exported_file_lists_merges_as_json(exported, tmp_path):
     text = spec.to_json()
     listed = json.loads(text)["merged_bones"]
     assert {"bone": "DEF-pelvis.R", "body": "DEF-spine", "reason": "helper bone with no role of its own"} in listed
+
+
+class LabelLayout:
+    """Stands in for UILayout (background Blender has no UI): records labels, checks props."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def box(self, **kw):
+        return self
+
+    column = row = box
+
+    def label(self, *, text="", icon="NONE"):
+        self.log.append(text)
+
+    def prop(self, data, name, **kw):
+        assert name in data.bl_rna.properties.keys(), name
+        self.log.append(kw.get("text", name))
+
+
+def test_export_report_reaches_the_panel_wrapped_to_the_default_sidebar(rig_blends):
+    import blf
+
+    from blender_hierneat.ops.report_panel import current_report, draw_export_report
+
+    bpy.ops.wm.open_mainfile(filepath=rig_blends("rigify"))
+    activate(bpy.data.objects["rig"])
+    assert current_report(bpy.context) is None
+    assert bpy.ops.hierneat.export_mjcf(filepath=str(bpy.app.tempdir) + "rigify_report.xml") == {"FINISHED"}
+    report = current_report(bpy.context)
+    assert report.headline().startswith("23 bodies, 54 DoFs, 12 bones merged")
+    assert report.pd_check["simulated_s"] == 20.0
+    wm = bpy.context.window_manager
+    wm.hierneat_report_merged = wm.hierneat_report_masses = True
+    log = []
+    draw_export_report(LabelLayout(log), bpy.context)
+    text = " ".join(log)
+    assert "Export of rig" in text and "PD alone:" in text and "DEF-thigh.L <-" in text
+    assert "DEF-toe.R:" in text                                          # the mass table, folded open
+    blf.size(0, 11)
+    widest = max(blf.dimensions(0, line)[0] for line in log)
+    assert widest <= 229 - 40, (widest, max(log, key=lambda s: blf.dimensions(0, s)[0]))

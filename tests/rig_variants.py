@@ -126,3 +126,13 @@ def all_variants():
         "overlapping": overlapping(),
         "bad_feet": bad_feet(),
     }
+
+
+def feet_behind(**options):
+    """The feet 25 cm behind the legs (a rig whose centre of mass is in front of its feet)."""
+    bones = _as_user_rig(default_bones())
+    for b in bones:
+        if b.name.startswith(("foot", "toes")):
+            b.pos = tuple(np.asarray(b.pos) + (0.0, 0.25, 0.0))
+            b.vertices = np.asarray(b.vertices) + (0.0, 0.25, 0.0)
+    return _build(bones, make_default_rig(), "humanoid16_feet_behind", 70.0, **options)

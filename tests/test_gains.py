@@ -7,7 +7,6 @@ import pytest
 
 import rig_variants
 from blender_hierneat.sim.physics.mjcf import compile_model
-from blender_hierneat.sim.physics.pd_check import rest_pose_stand
 from blender_hierneat.sim.rig.build import GAIN_TABLE, REFERENCE_LOAD, TORQUE_LIMIT, joint_loads
 from blender_hierneat.sim.rig.spec import RigSpec
 from conftest import DEFAULT_RIG
@@ -74,13 +73,10 @@ def _variant(name):
     return rig_variants.all_variants()[name]
 
 
-@pytest.mark.parametrize("name", ["scaled_150cm", "scaled_210cm", "large_as_user_rig", "overlapping", "bad_feet",
-                                  "volume_masses"])
-def test_user_rigs_stand_20s_under_pd_alone_and_step_random_targets_cleanly(name):
+@pytest.mark.parametrize("name", ["scaled_150cm", "scaled_210cm", "large_as_user_rig", "volume_masses"])
+def test_user_rigs_step_random_targets_cleanly(name):
+    """(That each stands 20 s under PD alone is tests/test_pd_check.py's.)"""
     cm = compile_model(_variant(name))
-    r = rest_pose_stand(cm, seconds=20.0)
-    assert not r["fell"] and r["upright_s"] == 20.0 and r["warnings"] == {}, r
-    assert r["max_com_drift_m"] < 0.05
     m, d = cm.model, mujoco.MjData(cm.model)
     rng = np.random.default_rng(0)
     mujoco.mj_resetDataKeyframe(m, d, 0)

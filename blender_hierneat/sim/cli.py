@@ -1,7 +1,8 @@
 """Command line: ``python -m blender_hierneat.sim <command> [options]``.
 
 Commands: ``mjcf`` (rig -> MuJoCo XML), ``simulate`` (the rest-pose humanoid
-held by PD alone), ``report`` (the export report of a rig), ``train``, ``evaluate``, ``play``, ``plot``, ``bench``,
+held by PD alone), ``report`` (the export report of a rig), ``check-rig`` (its PD-alone check:
+what stands, what fails first and why), ``train``, ``evaluate``, ``play``, ``plot``, ``bench``,
 ``bench-raw`` (MuJoCo throughput on the model), ``demo`` (the main job).
 """
 
@@ -52,6 +53,19 @@ def cmd_report(args) -> int:
     report = export_report(_load_rig(args.rig), seconds=args.seconds)
     print(report.to_json() if args.json else "\n".join(report.lines()))
     return 0
+
+
+def cmd_check_rig(args) -> int:
+    """The PD-alone check of a rig: bodies, DoFs, masses, excluded pairs, and what stands or fails first."""
+    from .physics.pd_check import check_rig
+    from .util.jsonio import atomic_write_text
+
+    spec = _load_rig(args.rig)
+    report = check_rig(spec, seconds=args.seconds)
+    print(report.text())
+    if args.json:
+        atomic_write_text(args.json, json.dumps(report.to_dict(), indent=1) + "\n")
+    return 0 if report.stands else 1
 
 
 def cmd_bench_raw(args) -> int:
@@ -296,6 +310,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, default=20.0, help="length of the PD-alone check (s)")
     p.add_argument("--json", action="store_true", help="one JSON object instead of text")
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("check-rig", help="the rig's report: bodies, DoFs, masses, excluded pairs, and whether it "
+                                         "stands under PD alone (exit 1 if not, with what fails first and why)")
+    p.add_argument("--rig")
+    p.add_argument("--seconds", type=_positive_float, default=20.0)
+    p.add_argument("--json", help="also write the report here (JSON)")
+    p.set_defaults(func=cmd_check_rig)
 
     p = sub.add_parser("train", help="evolve a controller (hierarchical by default)")
     p.add_argument("--rig")

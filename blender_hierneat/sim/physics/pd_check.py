@@ -1,12 +1,75 @@
-"""The rest-pose humanoid held by PD alone: how long it stays upright."""
+"""The rest pose held by PD alone: how long a character stands, and if it falls, why.
+
+:func:`rest_pose_stand` is the short figure (seconds upright, drift, warnings) the demo prints;
+:func:`check_rig` is the export report of any rig as plain data (:class:`RigCheck`): bodies,
+DoFs, the mass table, the body pairs excluded because they overlap at rest, and "stands 20 s
+under PD alone" or what fails first and why (colliders overlapping at rest, the centre of mass
+outside the support polygon, MuJoCo warnings, or the joint that gives way first and whether
+its actuator was at its torque limit).
+"""
 
 from __future__ import annotations
 
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Optional
+
 import numpy as np
 
-from .mjcf import CompiledModel
+from .mjcf import CompiledModel, SimSettings, compile_model, rest_overlaps
 
-FALL_HEAD_DROP = 0.35  # fallen once the head is this far (m) below its rest height
+FALL_HEAD_DROP = 0.35    # fallen once the head is this far (m) below its rest height
+GIVE_WAY_RAD = 0.2       # a joint has given way once it is this far (rad) from its rest angle
+SATURATED = 0.98         # an actuator at this fraction of its torque limit is saturated
+
+
+@dataclass
+class _Run:
+    """What one PD-alone run saw (internal)."""
+
+    nstep: int
+    timestep: float
+    fall_step: Optional[int]
+    diverged_step: Optional[int]
+    max_com_drift: float
+    warnings: dict
+    com_exit_step: Optional[int]                 # first step the COM left the rest support polygon
+    give_way: Optional[tuple[int, int, float, bool]]   # (step, dof index, error rad, saturated)
+
+
+def _run(cm: CompiledModel, seconds: float, support: Optional[np.ndarray] = None) -> _Run:
+    import mujoco
+
+    m = cm.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    head, com = cm.sensor["head_pos"], cm.sensor["com"]
+    head0 = float(d.sensordata[head][2])
+    com0 = d.sensordata[com].copy()
+    limits = np.abs(m.actuator_forcerange[:, 1])
+    nstep = int(round(seconds / m.opt.timestep))
+    fall = diverged = com_exit = None
+    give_way = None
+    drift = 0.0
+    for i in range(nstep):
+        mujoco.mj_step(m, d)
+        if not np.all(np.isfinite(d.qpos)):
+            diverged = i + 1
+            break
+        c = d.sensordata[com]
+        drift = max(drift, float(np.linalg.norm(c[:2] - com0[:2])))
+        if support is not None and com_exit is None and polygon_margin(support, c[:2]) < 0:
+            com_exit = i + 1
+        if give_way is None:
+            err = np.abs(d.qpos[cm.dof_qpos] - cm.home_qpos[cm.dof_qpos])
+            j = int(np.argmax(err))
+            if err[j] > GIVE_WAY_RAD:
+                give_way = (i + 1, j, float(err[j]), bool(abs(d.actuator_force[j]) >= SATURATED * limits[j]))
+        if fall is None and d.sensordata[head][2] < head0 - FALL_HEAD_DROP:
+            fall = i + 1
+    warnings = {mujoco.mjtWarning(k).name: int(w.number) for k, w in enumerate(d.warning) if w.number}
+    return _Run(nstep, float(m.opt.timestep), fall, diverged, drift, warnings, com_exit, give_way)
 
 
 def rest_pose_stand(cm: CompiledModel, seconds: float = 20.0) -> dict:
@@ -15,32 +78,189 @@ def rest_pose_stand(cm: CompiledModel, seconds: float = 20.0) -> dict:
     Returns seconds upright (head above rest height - FALL_HEAD_DROP), the
     largest centre-of-mass drift (m), MuJoCo's warning counts and step count.
     """
+    r = _run(cm, seconds)
+    end = r.fall_step if r.fall_step is not None else r.nstep
+    return {
+        "simulated_s": r.nstep * r.timestep,
+        "upright_s": round(end * r.timestep, 3),
+        "fell": r.fall_step is not None,
+        "max_com_drift_m": round(r.max_com_drift, 4),
+        "warnings": r.warnings,
+        "steps": r.nstep,
+    }
+
+
+# ------------------------------------------------------------------ support polygon
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """2-D convex hull (counter-clockwise, no repeated first point) of (N, 2) points."""
+    pts = sorted({(round(float(x), 9), round(float(y), 9)) for x, y in np.asarray(points)[:, :2]})
+    if len(pts) < 3:
+        return np.array(pts, float).reshape(-1, 2)
+
+    def half(seq):
+        out = []
+        for p in seq:
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (p[1] - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (p[0] - out[-2][0])) <= 0:
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = half(pts), half(reversed(pts))
+    return np.array(lower[:-1] + upper[:-1], float)
+
+
+def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
+    """Signed distance (m) from point ``p`` to the edge of a convex CCW polygon: > 0 inside."""
+    if len(hull) < 3:
+        return -math.inf
+    margin = math.inf
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        e = b - a
+        n = np.array([-e[1], e[0]]) / np.linalg.norm(e)     # inward normal of a CCW edge
+        margin = min(margin, float(np.dot(p - a, n)))
+    return margin
+
+
+# ------------------------------------------------------------------ the report
+@dataclass
+class MassRow:
+    body: str
+    segment: str       # Winter's segment ("thigh/left"), or "" when the rig is no humanoid
+    mass_kg: float
+    share: float       # of the total mass
+
+
+@dataclass
+class ExcludedPair:
+    body1: str
+    body2: str
+    distance_m: float  # at rest; < 0: the colliders overlap
+
+
+@dataclass
+class RigCheck:
+    """The PD-alone check of a rig, as plain data (``to_dict()`` for JSON; ``summary`` for people).
+
+    ``stands``: upright for ``seconds``, no MuJoCo warning, and no two bodies in contact in the
+    home keyframe (a contact at rest pushes the bodies apart from t = 0). Otherwise ``failure`` says what
+    fails first (``"overlapping colliders"``, ``"centre of mass outside the support polygon"``,
+    ``"unstable simulation"``, ``"a joint gives way"``, ``"falls"``) and ``cause`` the details.
+    """
+
+    rig: str
+    bodies: int
+    dofs: int
+    total_mass_kg: float
+    masses: list[MassRow]
+    excluded_pairs: list[ExcludedPair]
+    seconds: float
+    upright_s: float
+    stands: bool
+    max_com_drift_m: float
+    com_margin_m: float                 # at rest: distance of the COM inside the support polygon
+    warnings: dict = field(default_factory=dict)
+    failure: Optional[str] = None
+    cause: Optional[str] = None
+    notes: str = ""
+
+    @property
+    def summary(self) -> str:
+        if self.stands:
+            return f"stands {self.seconds:g} s under PD alone"
+        return f"does not stand under PD alone ({self.failure}, upright {self.upright_s:g} s): {self.cause}"
+
+    def to_dict(self) -> dict:
+        return {**asdict(self), "summary": self.summary}
+
+    def text(self) -> str:
+        """The report as lines of text (the CLI prints it)."""
+        lines = [f"rig {self.rig}: {self.bodies} bodies, {self.dofs} DoFs, {self.total_mass_kg:.1f} kg",
+                 "masses:"]
+        for row in self.masses:
+            lines.append(f"  {row.body:24s} {row.segment:18s} {row.mass_kg:7.2f} kg {100 * row.share:5.1f} %")
+        if self.excluded_pairs:
+            lines.append("not colliding (overlap or nearly touch at rest):")
+            lines += [f"  {p.body1} - {p.body2} ({1000 * p.distance_m:+.1f} mm)" for p in self.excluded_pairs]
+        else:
+            lines.append("no body pairs overlap at rest")
+        lines.append(f"centre of mass {100 * self.com_margin_m:+.1f} cm inside the support polygon at rest")
+        lines.append(self.summary)
+        return "\n".join(lines)
+
+
+def _mass_rows(spec) -> list[MassRow]:
+    from ..rig.anthropometry import NotHumanoid, spec_segments
+
+    try:
+        seg = spec_segments(spec).segment
+    except NotHumanoid:
+        seg = {}
+    total = spec.total_mass
+    return [MassRow(b.name, seg.get(b.name, ""), round(b.mass, 4), round(b.mass / total, 4)) for b in spec.bodies]
+
+
+def _rest_state(cm: CompiledModel):
+    """At home: character-character contacts (body pairs), the floor contact points' hull, COM xy."""
     import mujoco
 
     m = cm.model
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     mujoco.mj_forward(m, d)
-    head = cm.sensor["head_pos"]
-    com = cm.sensor["com"]
-    head0 = float(d.sensordata[head][2])
-    com0 = d.sensordata[com].copy()
-    nstep = int(round(seconds / m.opt.timestep))
-    upright_steps = None
-    drift = 0.0
-    for i in range(nstep):
-        mujoco.mj_step(m, d)
-        if not np.all(np.isfinite(d.qpos)):
-            break
-        drift = max(drift, float(np.linalg.norm(d.sensordata[com][:2] - com0[:2])))
-        if upright_steps is None and d.sensordata[head][2] < head0 - FALL_HEAD_DROP:
-            upright_steps = i + 1
-    upright = (upright_steps if upright_steps is not None else nstep) * m.opt.timestep
-    return {
-        "simulated_s": nstep * m.opt.timestep,
-        "upright_s": round(upright, 3),
-        "fell": upright_steps is not None,
-        "max_com_drift_m": round(drift, 4),
-        "warnings": {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(d.warning) if w.number},
-        "steps": nstep,
-    }
+    touching, floor_points = set(), []
+    for c in d.contact[:d.ncon]:
+        b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+        if b1 == 0 or b2 == 0:
+            floor_points.append(np.array(c.pos[:2]))
+        else:
+            touching.add(tuple(sorted((m.body(b1).name, m.body(b2).name))))
+    hull = convex_hull(np.array(floor_points)) if floor_points else np.zeros((0, 2))
+    return sorted(touching), hull, d.sensordata[cm.sensor["com"]][:2].copy()
+
+
+def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = None,
+              cm: Optional[CompiledModel] = None) -> RigCheck:
+    """Build the rig's model, hold its rest pose by PD alone for ``seconds`` and say what happened."""
+    cm = cm or compile_model(spec, settings)
+    excluded = [ExcludedPair(o.body1, o.body2, o.distance) for o in rest_overlaps(spec, cm.settings)]
+    touching, hull, com_xy = _rest_state(cm)
+    margin = polygon_margin(hull, com_xy)
+    run = _run(cm, seconds, support=hull if len(hull) >= 3 else None)
+    end = run.fall_step or run.diverged_step or run.nstep
+    upright = round(end * run.timestep, 3)
+    stands = run.fall_step is None and run.diverged_step is None and not run.warnings and not touching
+    failure = cause = None
+    dof_names = spec.dof_names
+    if touching:
+        failure = "overlapping colliders"
+        cause = "bodies in contact at rest push apart from t = 0: " + ", ".join(f"{a} - {b}" for a, b in touching)
+        if run.fall_step is None and run.diverged_step is None:
+            cause += " (it stays upright, pushed)"
+    elif margin < 0:
+        failure = "centre of mass outside the support polygon"
+        cause = (f"at rest the centre of mass is {100 * -margin:.1f} cm outside the polygon of the foot contacts "
+                 f"(the feet do not reach under the body)")
+    elif run.warnings or run.diverged_step is not None:
+        failure = "unstable simulation"
+        cause = f"MuJoCo warnings {run.warnings or 'none'}" + (
+            f", non-finite state at {run.diverged_step * run.timestep:.2f} s" if run.diverged_step else "")
+    elif not stands:
+        if run.give_way is not None and (run.give_way[0] <= end):
+            step, j, err, saturated = run.give_way
+            why = (f"its actuator was at the torque limit ({spec.dofs[j][1].torque_limit:g} Nm): the joint needs "
+                   f"a higher limit") if saturated else "its gain is too low for the load it holds"
+            failure = "a joint gives way"
+            cause = (f"joint {dof_names[j]!r} is the first to leave its rest angle by more than "
+                     f"{GIVE_WAY_RAD:g} rad (at {step * run.timestep:.2f} s); {why}")
+        else:
+            failure = "falls"
+            cause = "it topples as a whole (no joint gives way first)"
+        if run.com_exit_step is not None:
+            cause += f"; the centre of mass left the support polygon at {run.com_exit_step * run.timestep:.2f} s"
+    return RigCheck(rig=spec.name, bodies=len(spec.bodies), dofs=len(spec.dofs),
+                    total_mass_kg=round(spec.total_mass, 4), masses=_mass_rows(spec), excluded_pairs=excluded,
+                    seconds=float(seconds), upright_s=upright, stands=stands,
+                    max_com_drift_m=round(run.max_com_drift, 4),
+                    com_margin_m=round(margin, 4) if math.isfinite(margin) else -1.0,
+                    warnings=run.warnings, failure=failure, cause=cause, notes=spec.notes)

@@ -28,7 +28,7 @@ def test_every_test_character_stands_20s_under_pd_alone(reports, name):
     assert r.stands and r.upright_s == 20.0 and r.warnings == {} and r.failure is None, r.summary
     assert r.summary == "stands 20 s under PD alone"
     assert r.com_margin_m > 0.03                      # the COM well inside the feet at rest
-    assert sum(row.mass_kg for row in r.masses) == pytest.approx(r.total_mass_kg, abs=1e-3)
+    assert sum(row.mass for row in r.masses) == pytest.approx(r.total_mass_kg, abs=1e-3)
     assert r.bodies == len(r.masses)
 
 

@@ -16,6 +16,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..rig.report import MassRow, mass_rows
 from .mjcf import CompiledModel, SimSettings, compile_model, rest_overlaps
 
 FALL_HEAD_DROP = 0.35    # fallen once the head is this far (m) below its rest height
@@ -124,14 +125,6 @@ def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
 
 # ------------------------------------------------------------------ the report
 @dataclass
-class MassRow:
-    body: str
-    segment: str       # Winter's segment ("thigh/left"), or "" when the rig is no humanoid
-    mass_kg: float
-    share: float       # of the total mass
-
-
-@dataclass
 class ExcludedPair:
     body1: str
     body2: str
@@ -152,7 +145,7 @@ class RigCheck:
     bodies: int
     dofs: int
     total_mass_kg: float
-    masses: list[MassRow]
+    masses: list[MassRow]             # rig.report's mass table (with Winter's segments)
     excluded_pairs: list[ExcludedPair]
     seconds: float
     upright_s: float
@@ -178,7 +171,7 @@ class RigCheck:
         lines = [f"rig {self.rig}: {self.bodies} bodies, {self.dofs} DoFs, {self.total_mass_kg:.1f} kg",
                  "masses:"]
         for row in self.masses:
-            lines.append(f"  {row.body:24s} {row.segment:18s} {row.mass_kg:7.2f} kg {100 * row.share:5.1f} %")
+            lines.append(f"  {row.body:24s} {row.segment:18s} {row.mass:7.2f} kg {100 * row.share:5.1f} %")
         if self.excluded_pairs:
             lines.append("not colliding (overlap or nearly touch at rest):")
             lines += [f"  {p.body1} - {p.body2} ({1000 * p.distance_m:+.1f} mm)" for p in self.excluded_pairs]
@@ -187,17 +180,6 @@ class RigCheck:
         lines.append(f"centre of mass {100 * self.com_margin_m:+.1f} cm inside the support polygon at rest")
         lines.append(self.summary)
         return "\n".join(lines)
-
-
-def _mass_rows(spec) -> list[MassRow]:
-    from ..rig.anthropometry import NotHumanoid, spec_segments
-
-    try:
-        seg = spec_segments(spec).segment
-    except NotHumanoid:
-        seg = {}
-    total = spec.total_mass
-    return [MassRow(b.name, seg.get(b.name, ""), round(b.mass, 4), round(b.mass / total, 4)) for b in spec.bodies]
 
 
 def _rest_state(cm: CompiledModel):
@@ -259,7 +241,7 @@ def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = Non
         if run.com_exit_step is not None:
             cause += f"; the centre of mass left the support polygon at {run.com_exit_step * run.timestep:.2f} s"
     return RigCheck(rig=spec.name, bodies=len(spec.bodies), dofs=len(spec.dofs),
-                    total_mass_kg=round(spec.total_mass, 4), masses=_mass_rows(spec), excluded_pairs=excluded,
+                    total_mass_kg=round(spec.total_mass, 4), masses=mass_rows(spec), excluded_pairs=excluded,
                     seconds=float(seconds), upright_s=upright, stands=stands,
                     max_com_drift_m=round(run.max_com_drift, 4),
                     com_margin_m=round(margin, 4) if math.isfinite(margin) else -1.0,

@@ -21,11 +21,26 @@ REPORT_FORMAT = "hierneat-rig-report/1"
 
 @dataclass
 class MassRow:
-    """One body's mass (kg) and its share of the total (0-1)."""
+    """One body's mass (kg), its share of the total (0-1), and its segment of Winter's table
+    (``"thigh/left"``; empty when the rig is no humanoid)."""
 
     body: str
     mass: float
     share: float
+    segment: str = ""
+
+
+def mass_rows(spec: RigSpec) -> list[MassRow]:
+    """The mass table of ``spec``: one row per body, in body order."""
+    from .anthropometry import NotHumanoid, spec_segments
+
+    try:
+        seg = spec_segments(spec).segment
+    except NotHumanoid:
+        seg = {}
+    total = spec.total_mass
+    return [MassRow(b.name, float(b.mass), float(b.mass / total) if total else 0.0, seg.get(b.name, ""))
+            for b in spec.bodies]
 
 
 @dataclass
@@ -76,7 +91,8 @@ class RigReport:
         return out
 
     def mass_lines(self) -> list[str]:
-        return [f"{r.body}: {r.mass:.2f} kg ({100 * r.share:.1f} %)" for r in self.masses]
+        return [f"{r.body}: {r.mass:.2f} kg ({100 * r.share:.1f} %{', ' + r.segment if r.segment else ''})"
+                for r in self.masses]
 
     def lines(self) -> list[str]:
         """The whole report as text lines (CLI, console)."""
@@ -132,7 +148,7 @@ def collider_height(spec: RigSpec) -> float:
 def rig_report(spec: RigSpec, warnings: list[str] = (), pd_check: Optional[dict] = None) -> RigReport:
     """The report of ``spec`` (``warnings`` from reading it; ``pd_check`` a plain-data result)."""
     total = spec.total_mass
-    masses = [MassRow(b.name, float(b.mass), float(b.mass / total) if total else 0.0) for b in spec.bodies]
+    masses = mass_rows(spec)
     source = ""
     for line in spec.notes.splitlines():
         if "mass" in line.lower():

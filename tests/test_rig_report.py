@@ -31,7 +31,7 @@ def test_report_lists_bodies_dofs_merges_and_masses(spec_with_merges):
                                "pelvis <- pelvis.L, pelvis.R (helper bone with no role of its own)",
                                "head <- HeadTop_End (end leaf (a marker at the tip of a chain))"]
     text = "\n".join(r.lines())
-    assert "PD alone: stands 20 s" in text and "  thigh_l: 7.00 kg (10.0 %)" in text and "  a warning" in text
+    assert "PD alone: stands 20 s" in text and "  thigh_l: 7.00 kg (10.0 %, thigh/left)" in text and "  a warning" in text
     assert RigReport.from_json(r.to_json()) == r
 
 

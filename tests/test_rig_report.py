@@ -47,8 +47,9 @@ def test_pd_summary_says_what_failed():
 
 def test_export_report_runs_the_pd_alone_check():
     r = export_report(RigSpec.load(find_rig()), seconds=2.0)
-    assert r.pd_check["simulated_s"] == 2.0 and r.pd_check["fell"] is False
-    assert r.pd_line() == "stands 2 s"
+    assert r.pd_check["seconds"] == 2.0 and r.pd_check["stands"] is True      # physics.pd_check.RigCheck
+    assert r.pd_check["excluded_pairs"] == [] and r.pd_check["failure"] is None
+    assert r.pd_line() == "stands 2 s under PD alone"
 
 
 def test_cli_report(tmp_path, spec_with_merges, capsys):

@@ -185,3 +185,18 @@ def test_export_report_reaches_the_panel_wrapped_to_the_default_sidebar(rig_blen
     blf.size(0, 11)
     widest = max(blf.dimensions(0, line)[0] for line in log)
     assert widest <= 229 - 40, (widest, max(log, key=lambda s: blf.dimensions(0, s)[0]))
+
+
+# The Rigify rig (1.98 m, four-segment spine, two neck bodies) and the 2.1 m humanoid fall under
+# PD alone with the fixed per-kind gains (2.9 s and 4.6 s, measured); they join this list when
+# gains scaled to the load (rig-physics, issue 8) land.
+STANDING_RIGS = ("mixamo", "humanoid_150cm")
+
+
+@pytest.mark.parametrize("name", STANDING_RIGS)
+def test_stands_20_s_under_pd_alone_without_warnings(exported, name):
+    from blender_hierneat.sim.physics.pd_check import rest_pose_stand
+
+    result = rest_pose_stand(compile_model(exported(name)), seconds=20.0)
+    assert not result["fell"] and result["upright_s"] == 20.0, result
+    assert result["warnings"] == {}, result

@@ -1,0 +1,168 @@
+"""Any character: every test rig exported with default options, checked under PD alone, then
+trained a little (posing + standing) and measured, next to the default humanoid.
+
+    nice -n 10 .venv/bin/python benchmarks/bench_rigs.py [--rigs default,rigify,mixamo,humanoid_150cm,humanoid_210cm]
+        [--population 40] [--generations 12] [--trials 20] [--seed 1] [--workers 2] [--json] [--out DIR]
+
+Rigs: ``default`` (the shipped humanoid16.json), ``rigify`` (Rigify's Basic Human metarig,
+generated), ``mixamo`` (a Mixamo-style FBX import: rotated 90 degrees about X, scale 0.01,
+centimetres, _End leaves, finger chains), ``humanoid_150cm`` / ``humanoid_210cm`` (Add
+Humanoid, object scaled). All but ``default`` are built through bpy from PyPI with a
+Skin-modifier body skinned by automatic weights (tests/ops/real_rigs.py) and exported by the
+add-on's Export MJCF operator with default options.
+
+For each rig: bodies, DoFs, merged bones, the PD-alone check (seconds upright of 20 s, MuJoCo
+warnings), then posing and standing are trained (``--generations`` generations each at
+``--population``, default training settings otherwise, stop at targets included) and standing
+survival is measured as ``evaluate`` does it (``--trials`` 10 s episodes with pushes of 50-150 N
+for 0.1-0.2 s every 2 s, seeds not used in training), with the rest pose held by PD alone under
+the same pushes for comparison. The target (issue 8): every rig >= 80 % standing survival after
+this small training (the default rig: 90 %). This is a benchmark script, not a test: it prints
+its figures (a table, or one JSON object with --json) and sets itself to nice 10.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "tests", "ops"))
+
+RIGS = ("default", "rigify", "mixamo", "humanoid_150cm", "humanoid_210cm")
+TARGET = {"default": 0.90}
+TARGET_OTHER = 0.80
+
+
+def export_with_bpy(names: list, folder: str) -> dict:
+    """name -> (RigSpec JSON path, reader warnings) for the rigs built in bpy, exported by the operator."""
+    import bpy
+
+    import blender_hierneat
+    import real_rigs
+    from blender_hierneat.ops.report_panel import current_report
+
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    blender_hierneat.register()
+    out = {}
+    for name in names:
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        obj = real_rigs.BUILDERS[name]()
+        layer = bpy.context.view_layer
+        for o in layer.objects:
+            o.select_set(False)
+        obj.select_set(True)
+        layer.objects.active = obj
+        path = os.path.join(folder, f"{name}.json")
+        result = bpy.ops.hierneat.export_mjcf(filepath=path)
+        if result != {"FINISHED"}:
+            raise RuntimeError(f"{name}: Export MJCF returned {result}")
+        out[name] = (path, current_report(bpy.context).warnings)
+    return out
+
+
+def train_and_measure(spec, *, population: int, generations: int, trials: int, seed: int, workers: int) -> dict:
+    """Posing + standing trained on ``spec``; standing survival as ``evaluate`` measures it."""
+    from blender_hierneat.sim.control.playback import controller_network, standing_figures
+    from blender_hierneat.sim.physics.episodes import EpisodeRunner
+    from blender_hierneat.sim.training.trainer import Trainer, TrainSettings
+
+    settings = TrainSettings(modules=["posing", "standing"], population=population, seed=seed,
+                             generations={"posing": generations, "standing": generations})
+    t0 = time.perf_counter()
+    trainer = Trainer(spec, settings, workers=workers)
+    ctl = trainer.run()
+    ran: dict = {}                      # generations each module ran (stop at targets may end one early)
+    for row in trainer.history:
+        ran[row["module"]] = ran.get(row["module"], 0) + 1
+    train_s = time.perf_counter() - t0
+    runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=workers)
+    net = controller_network(ctl, ["posing", "standing"], copies=trials)
+    task = next(m.task for m in ctl.modules if m.task.name == "standing")
+    seeds = [12345 + 1000 * i + 1 for i in range(trials)]       # evaluate's standing seeds (seed 12345)
+    figures = standing_figures(runner, net, task, seeds, seconds=10.0, pd_baseline=True)
+    return {"train_s": round(train_s, 1), "generations_run": ran, **figures}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rigs", default=",".join(RIGS))
+    ap.add_argument("--population", type=int, default=40)
+    ap.add_argument("--generations", type=int, default=12, help="generations per module (posing, standing)")
+    ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    ap.add_argument("--out", default="", help="folder for the exported rigs (default: a temporary one)")
+    args = ap.parse_args(argv)
+    try:
+        os.nice(10)
+    except OSError:
+        pass
+    names = [n.strip() for n in args.rigs.split(",") if n.strip()]
+    unknown = [n for n in names if n not in RIGS]
+    if unknown:
+        ap.error(f"unknown rig(s) {', '.join(unknown)}; rigs are {', '.join(RIGS)}")
+    folder = args.out or tempfile.mkdtemp(prefix="bench_rigs_")
+    os.makedirs(folder, exist_ok=True)
+
+    from blender_hierneat.sim.physics.report import export_report
+    from blender_hierneat.sim.rig.files import find_rig
+    from blender_hierneat.sim.rig.spec import RigSpec
+
+    sources = {"default": (find_rig(), [])} if "default" in names else {}
+    built = [n for n in names if n != "default"]
+    if built:
+        sources.update(export_with_bpy(built, folder))
+    rows = []
+    for name in names:
+        path, warnings = sources[name]
+        spec = RigSpec.load(path)
+        report = export_report(spec, warnings)
+        row = {"rig": name, "bodies": report.bodies, "dofs": report.dofs, "merged_bones": len(report.merged),
+               "height_m": round(report.height, 3), "pd_upright_s": report.pd_check["upright_s"],
+               "pd_fell": report.pd_check["fell"], "pd_warnings": report.pd_check["warnings"],
+               "pd_line": report.pd_line(), "rig_file": path}
+        print(f"{name}: {report.headline()}; PD alone: {report.pd_line()}; training...", file=sys.stderr,
+              flush=True)
+        row.update(train_and_measure(spec, population=args.population, generations=args.generations,
+                                     trials=args.trials, seed=args.seed, workers=args.workers))
+        row["target"] = TARGET.get(name, TARGET_OTHER)
+        row["meets_target"] = row["standing_survival"] >= row["target"]
+        rows.append(row)
+        print(f"{name}: standing survival {100 * row['standing_survival']:.0f} % "
+              f"(PD alone {100 * row.get('pd_only_standing_survival', float('nan')):.0f} %), "
+              f"trained in {row['train_s']} s", file=sys.stderr, flush=True)
+    load = os.getloadavg()
+    result = {"population": args.population, "generations": args.generations, "trials": args.trials,
+              "seed": args.seed, "workers": args.workers, "load_average": [round(x, 2) for x in load], "rigs": rows}
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    default = next((r for r in rows if r["rig"] == "default"), None)
+    head = ("rig", "bodies", "DoFs", "merged", "PD upright (s)", "standing", "PD-alone standing", "default's",
+            "target")
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    def pct(x):
+        return "-" if x is None else f"{100 * x:.0f} %"
+
+    for r in rows:
+        cells = [r["rig"], r["bodies"], r["dofs"], r["merged_bones"], f"{r['pd_upright_s']:g}",
+                 pct(r["standing_survival"]), pct(r.get("pd_only_standing_survival")),
+                 pct(default["standing_survival"] if default else None),
+                 pct(r["target"]) + ("" if r["meets_target"] else " (missed)")]
+        print("| " + " | ".join(str(c) for c in cells) + " |")
+    print(f"\npopulation {args.population}, {args.generations} generations per module (posing, standing), "
+          f"{args.trials} standing trials of 10 s with pushes; load average {load[0]:.2f} {load[1]:.2f} "
+          f"{load[2]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -286,7 +286,8 @@ def curves(runs: list, key: str):
         x = np.arange(1, n + 1)
         m = np.stack([y[:n] for y in ys])
     else:
-        ts = [np.cumsum([g["seconds"] for g in r["generations"]]) for r in runs]
+        ts = [np.cumsum([g["seconds"] for g in r["generations"]]) if key == "time"
+              else np.array([g["cpu"] for g in r["generations"]]) for r in runs]
         end = min(t[-1] for t in ts)
         x = np.linspace(min(t[0] for t in ts), end, 200)
         m = np.stack([y[np.clip(np.searchsorted(t, x, side="right") - 1, 0, len(y) - 1)] for y, t in zip(ys, ts)])
@@ -316,8 +317,8 @@ def plot_figure2(raw: dict, path: str) -> None:
     import matplotlib.pyplot as plt
 
     names = raw["arms"]
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.2))
-    (ax_g, ax_t), (ax_s, ax_n) = axes
+    fig, axes = plt.subplots(2, 3, figsize=(16, 8.4))
+    (ax_g, ax_t, ax_c), (ax_s, ax_n, ax_m) = axes
     for name in names:
         runs = [s["arms"][name] for s in raw["seeds"] if name in s["arms"]]
         c = arm_color(name, names)
@@ -326,7 +327,8 @@ def plot_figure2(raw: dict, path: str) -> None:
             y = [g["final_task"] for g in r["generations"]]
             ax_g.plot(np.arange(1, len(y) + 1), y, color=c, alpha=0.18, lw=0.8)
             ax_t.plot(t, y, color=c, alpha=0.18, lw=0.8)
-        for ax, key in ((ax_g, "generation"), (ax_t, "time")):
+            ax_c.plot([g["cpu"] for g in r["generations"]], y, color=c, alpha=0.18, lw=0.8)
+        for ax, key in ((ax_g, "generation"), (ax_t, "time"), (ax_c, "cpu")):
             x, med, q1, q3 = curves(runs, key)
             ax.plot(x, med, color=c, lw=2, label=f"{name}: median of {len(runs)} seeds")
             ax.fill_between(x, q1, q3, color=c, alpha=0.2, lw=0)
@@ -334,7 +336,7 @@ def plot_figure2(raw: dict, path: str) -> None:
         ax_s.plot(x, med, color=c, lw=1.8, label=name)
         ax_s.fill_between(x, q1, q3, color=c, alpha=0.2, lw=0)
         x, med, q1, q3 = band(runs, "best_connections")
-        ax_n.plot(x, med, color=c, lw=1.8, label=f"{name}: enabled connections (module being evolved)")
+        ax_n.plot(x, med, color=c, lw=1.8, label=f"{name}: enabled connections")
         ax_n.fill_between(x, q1, q3, color=c, alpha=0.2, lw=0)
         x, med, q1, q3 = band(runs, "best_hidden")
         ax_n.plot(x, med * 10, color=c, lw=1.2, ls=":", label=f"{name}: hidden nodes x 10")
@@ -343,12 +345,14 @@ def plot_figure2(raw: dict, path: str) -> None:
             for k in range(1, len(mods)):
                 if mods[k] != mods[k - 1]:
                     tb = np.median([np.sum([g["seconds"] for g in r["generations"][:k]]) for r in runs])
-                    for ax, xb in ((ax_g, k + 0.5), (ax_t, tb), (ax_s, k + 0.5), (ax_n, k + 0.5)):
+                    cb = np.median([r["generations"][k - 1]["cpu"] for r in runs])
+                    for ax, xb in ((ax_g, k + 0.5), (ax_t, tb), (ax_c, cb), (ax_s, k + 0.5), (ax_n, k + 0.5)):
                         ax.axvline(xb, color=c, alpha=0.45, lw=0.9, ls="--")
                     ax_g.text(k + 1, 0.02, mods[k], color=c, fontsize=8, rotation=90, va="bottom")
     ax_g.set_xlabel("generation (all modules)")
-    ax_t.set_xlabel("training time (s, sum of generation times; shared 2-core machine)")
-    for ax in (ax_g, ax_t):
+    ax_t.set_xlabel("training time (s, sum of generation times; shared machine)")
+    ax_c.set_xlabel("CPU time of the training process (s)")
+    for ax in (ax_g, ax_t, ax_c):
         ax.set_ylabel("best genome on the final task / perfect fitness")
         ax.set_ylim(0, None)
         ax.legend(fontsize=8, loc="upper left")
@@ -356,15 +360,31 @@ def plot_figure2(raw: dict, path: str) -> None:
     ax_s.set_ylabel("species")
     ax_s.legend(fontsize=8)
     ax_n.set_xlabel("generation")
-    ax_n.set_ylabel("size of the generation's best genome")
+    ax_n.set_ylabel("the generation's best genome (module being evolved)")
     ax_n.legend(fontsize=7)
+    # final networks: hidden nodes and enabled connections per module (median over seeds)
+    labels, hidden, conns, colors = [], [], [], []
+    for name in names:
+        runs = [s["arms"][name] for s in raw["seeds"] if name in s["arms"]]
+        for k, m in enumerate(runs[0]["modules"]):
+            labels.append(f"{name}\n{m['name']}".replace("baseline_", ""))
+            hidden.append(np.median([r["modules"][k]["hidden"] for r in runs]))
+            conns.append(np.median([r["modules"][k]["connections"] for r in runs]))
+            colors.append(arm_color(name, names))
+    xs = np.arange(len(labels))
+    ax_m.bar(xs, conns, color=colors, alpha=0.75)
+    for x, h, cn in zip(xs, hidden, conns):
+        ax_m.text(x, cn, f"{cn:.0f}\n{h:.0f} hidden", ha="center", va="bottom", fontsize=7)
+    ax_m.set_xticks(xs, labels, fontsize=7)
+    ax_m.set_ylabel("enabled connections of the final module (median)")
+    ax_m.set_ylim(0, max(conns) * 1.25 if conns else 1)
     fig.suptitle(f"Hierarchical vs baseline, {len(raw['seeds'])} seeds (median, interquartile band; thin: each seed). "
                  f"Budget: {raw['budget_label']}", fontsize=10)
     fig.tight_layout()
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=100)
+    fig.savefig(tmp, dpi=90)
     plt.close(fig)
     os.replace(tmp, path)
 
@@ -395,6 +415,7 @@ def summary(raw: dict) -> dict:
             "seeds": len(runs),
             "generations": [len(r["generations"]) for r in runs],
             "wall_s": [round(sum(g["seconds"] for g in r["generations"]), 1) for r in runs],
+            "run_wall_s": [r["wall_s"] for r in runs],
             "cpu_s": [r["generations"][-1]["cpu"] for r in runs],
             "final_task_end": [r["generations"][-1]["final_task"] for r in runs],
             "final_task_at_hierarchy_end": [at_time(r, sum(g["seconds"] for g in h["generations"]))
@@ -425,7 +446,8 @@ def write_markdown(raw: dict, path: str) -> None:
          "Regenerate everything on this page from the saved raw figures (no training):", "",
          "    .venv/bin/python benchmarks/paper_study.py --from-json docs/paper_study.json",
          "    .venv/bin/python benchmarks/robustness.py --from-json docs/robustness.json", "",
-         "Measure again (the command that made the study):", "", f"    {raw['command']}", "",
+         "Measure again (the commands that made the study; seeds in separate processes are merged by "
+         "`--from-json a.json,b.json`):", ""] + [f"    {c}" for c in raw.get("commands") or [raw["command"]]] + ["",
          "## Setup", "",
          f"- Seeds {', '.join(str(s['seed']) for s in raw['seeds'])}; **budget: {raw['budget_label']}**. "
          f"{'This is the default training budget.' if raw['full'] else 'This is a reduced budget (the default is population 100, 30/50/80 generations: `--full`), the same for both approaches, chosen so that the study fits a shared 2-core machine; absolute fitness is lower than with the full budget.'}",
@@ -440,7 +462,8 @@ def write_markdown(raw: dict, path: str) -> None:
          "so wall times are pessimistic and noisy; CPU times are less affected by the load.", ""]
     L += ["## Headline (median [interquartile range] over seeds)", "",
           "| | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
-    rows = [("generations", "generations", "{:.0f}"), ("wall time (s)", "wall_s", "{:.0f}"),
+    rows = [("generations", "generations", "{:.0f}"), ("sum of generation times (s)", "wall_s", "{:.0f}"),
+            ("whole run, wall (s; with model set-up and each module's final choice)", "run_wall_s", "{:.0f}"),
             ("CPU time (s)", "cpu_s", "{:.0f}"),
             ("final-task fitness / max at the end", "final_task_end", "{:.3f}"),
             ("final-task fitness / max at the hierarchy's end time", "final_task_at_hierarchy_end", "{:.3f}")]
@@ -456,20 +479,30 @@ def write_markdown(raw: dict, path: str) -> None:
     L.append("| species (max over the run) | " + " | ".join(_q(S[n]["species_max"], "{:.0f}") for n in names) + " |")
     L += ["", "![Figure 2 over seeds](paper_fig2.png)", "",
           "Figure 2 (`docs/paper_fig2.png`, made by the commands above): top, the best genome of every generation "
-          "scored on the final task, against generation and against training time; dashed verticals: the "
-          "hierarchy's module boundaries (posing | standing | reaching). Bottom: species per generation, and the "
-          "size of each generation's best genome (the module being evolved; the hierarchy's network is the sum of "
-          "its modules).", ""]
+          "scored on the final task, against generation, against training time (the sum of generation times) and "
+          "against the training process's CPU time (which also counts each module's final choice); dashed "
+          "verticals: the hierarchy's module boundaries (posing | standing | reaching). Bottom: species per "
+          "generation; the size of each generation's best genome (the module being evolved; the hierarchy's "
+          "network is the sum of its modules); the final modules' sizes.", ""]
     L += ["## Time and generations to the behaviour targets", "",
-          "First checked generation whose controller (all modules so far on) meets the target; median [IQR] over "
-          "the seeds that reached it.", "",
-          "| target | " + " | ".join(f"{n}: generations | {n}: wall s | {n}: CPU s" for n in names) + " |",
-          "|---" * (3 * len(names) + 1) + "|"]
+          "First checked generation whose controller (all modules so far on) meets the target: generations, sum of "
+          "generation times (s) and CPU time (s), median [IQR] over the seeds that reached it.", "",
+          "| target | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     for target in ("posing", "standing", "reaching", "all"):
         cells = []
         for n in names:
-            limit = f"{np.median(S[n]['generations']):.0f} generations / {np.median(S[n]['wall_s']) / 60:.1f} min"
-            cells += [_tt_cell(S[n]["time_to_targets"], target, k, limit) for k in ("generation", "wall_s", "cpu_s")]
+            tts = S[n]["time_to_targets"]
+            got = [x[target] for x in tts if x[target]]
+            limit = (f"not reached within {np.median(S[n]['generations']):.0f} generations / "
+                     f"{np.median(S[n]['run_wall_s']) / 60:.1f} min")
+            if not got:
+                cells.append(limit)
+                continue
+            text = (f"generation {_q([g['generation'] for g in got], '{:.0f}')}, "
+                    f"{_q([g['wall_s'] for g in got], '{:.0f}')} s, CPU {_q([g['cpu_s'] for g in got], '{:.0f}')} s")
+            if len(got) < len(tts):
+                text += f"; {len(tts) - len(got)} of {len(tts)} seeds not reached"
+            cells.append(text)
         L.append(f"| {target} | " + " | ".join(cells) + " |")
     L += ["", "Per seed:", "", "| seed | arm | generations | wall s | final task | posing RMS | standing | reach (m) "
           "| falls | time to all targets |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -552,6 +585,34 @@ def push_study_section(path: str) -> list:
 
 
 # ---------------------------------------------------------------- main
+def load_merged(paths: list) -> dict:
+    """Raw figures of one or more runs of this script (e.g. seeds run in two processes, or an extra arm
+    run on its own), merged by seed: the first file's setup, every file's seeds and arms."""
+    raw = None
+    for path in paths:
+        with open(path, encoding="utf-8") as fh:
+            part = json.load(fh)
+        part.pop("summary", None)
+        if raw is None:
+            raw = part
+            raw["commands"] = raw.get("commands") or [raw["command"]]
+            continue
+        for key in ("population", "generations", "score_episodes", "check_trials", "check_every", "final_trials"):
+            if part[key] != raw[key]:
+                raise ValueError(f"{path}: {key} is {part[key]!r}, {paths[0]} has {raw[key]!r}; cannot merge")
+        raw["commands"] += [c for c in part.get("commands") or [part["command"]] if c not in raw["commands"]]
+        raw["arms"] += [n for n in part["arms"] if n not in raw["arms"]]
+        raw["arm_settings"].update(part.get("arm_settings", {}))
+        by_seed = {s["seed"]: s for s in raw["seeds"]}
+        for s in part["seeds"]:
+            if s["seed"] in by_seed:
+                by_seed[s["seed"]]["arms"].update(s["arms"])
+            else:
+                raw["seeds"].append(s)
+    raw["seeds"].sort(key=lambda s: s["seed"])
+    return raw
+
+
 def parse_generations(text: str) -> dict:
     out = {}
     for part in text.split(","):
@@ -581,8 +642,8 @@ def main(argv=None) -> int:
     ap.add_argument("--from-json", help="only rewrite docs/paper.md and the figure from saved raw figures")
     a = ap.parse_args(argv)
     if a.from_json:
-        with open(a.from_json, encoding="utf-8") as fh:
-            raw = json.load(fh)
+        raw = load_merged(a.from_json.split(","))
+        atomic_write_text(a.json, json.dumps({**raw, "summary": summary(raw)}, indent=1) + "\n")
     else:
         base = TrainSettings()
         if not a.full:

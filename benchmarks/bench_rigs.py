@@ -126,7 +126,7 @@ def main(argv=None) -> int:
         report = export_report(spec, warnings)
         row = {"rig": name, "bodies": report.bodies, "dofs": report.dofs, "merged_bones": len(report.merged),
                "height_m": round(report.height, 3), "pd_upright_s": report.pd_check["upright_s"],
-               "pd_fell": report.pd_check["fell"], "pd_warnings": report.pd_check["warnings"],
+               "pd_stands": report.pd_check["stands"], "pd_warnings": report.pd_check["warnings"],
                "pd_line": report.pd_line(), "rig_file": path}
         print(f"{name}: {report.headline()}; PD alone: {report.pd_line()}; training...", file=sys.stderr,
               flush=True)

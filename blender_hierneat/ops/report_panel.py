@@ -35,7 +35,8 @@ def current_report(context: bpy.types.Context) -> Optional[RigReport]:
 
 def pd_ok(report: RigReport) -> bool:
     pd = report.pd_check or {}
-    return bool(pd) and not pd.get("fell", True) and not pd.get("warnings")
+    stands = pd.get("stands", not pd.get("fell", True))       # check_rig's RigCheck, or rest_pose_stand's dict
+    return bool(pd) and bool(stands) and not pd.get("warnings")
 
 
 def draw_export_report(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:

@@ -174,7 +174,7 @@ def test_export_report_reaches_the_panel_wrapped_to_the_default_sidebar(rig_blen
     assert bpy.ops.hierneat.export_mjcf(filepath=str(bpy.app.tempdir) + "rigify_report.xml") == {"FINISHED"}
     report = current_report(bpy.context)
     assert report.headline().startswith("23 bodies, 54 DoFs, 12 bones merged")
-    assert report.pd_check["simulated_s"] == 20.0
+    assert report.pd_check["seconds"] == 20.0 and report.pd_line() == report.pd_check["summary"]
     wm = bpy.context.window_manager
     wm.hierneat_report_merged = wm.hierneat_report_masses = True
     log = []
@@ -187,10 +187,9 @@ def test_export_report_reaches_the_panel_wrapped_to_the_default_sidebar(rig_blen
     assert widest <= 229 - 40, (widest, max(log, key=lambda s: blf.dimensions(0, s)[0]))
 
 
-# The Rigify rig (1.98 m, four-segment spine, two neck bodies) and the 2.1 m humanoid fall under
-# PD alone with the fixed per-kind gains (2.9 s and 4.6 s, measured); they join this list when
-# gains scaled to the load (rig-physics, issue 8) land.
-STANDING_RIGS = ("mixamo", "humanoid_150cm")
+# The Rigify rig (1.98 m, four-segment spine, two neck bodies) falls under
+# PD alone (3.2 s with the load-scaled gains, measured); it joins this list when it stands.
+STANDING_RIGS = ("mixamo", "humanoid_150cm", "humanoid_210cm")
 
 
 @pytest.mark.parametrize("name", STANDING_RIGS)

@@ -38,6 +38,7 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
+from blender_hierneat.sim.control.controller import build_network, task_inputs  # noqa: E402
 from blender_hierneat.sim.physics.episodes import EpisodeRunner  # noqa: E402
 from blender_hierneat.sim.training.events import EventLog  # noqa: E402
 from blender_hierneat.sim.neat.serial import genome_to_dict  # noqa: E402
@@ -71,7 +72,7 @@ def capture(spec: RigSpec, n: int, seconds: float):
             if task.name == "standing":
                 got.update(frozen=list(frozen), genomes=copy.deepcopy(genomes), task=task, seeds=list(seeds))
                 raise _Captured()
-            return local_fitness(t, frozen, genomes, task, seeds)
+            return local_fitness(t.runner, frozen, genomes, task, seeds)
 
     t = Trainer(spec, settings(n, seconds), workers=2, evaluator=Capture())
     try:
@@ -196,7 +197,7 @@ def measure(args) -> dict:
                 for label, k, chunk, wire in variants:            # warm caches
                     if k:
                         trainer.runner = runners[k]
-                        local_fitness(trainer, frozen, genomes, tiny_task, seeds)
+                        local_fitness(trainer.runner, frozen, genomes, tiny_task, seeds)
                     else:
                         ev.chunk_size, ev.wire = chunk, wire
                         ev.evaluate(frozen, genomes, tiny_task, seeds)
@@ -207,7 +208,7 @@ def measure(args) -> dict:
                         if k:
                             trainer.runner = runners[k]
                             t0 = time.perf_counter()
-                            results[label] = local_fitness(trainer, frozen, genomes, task, seeds)
+                            results[label] = local_fitness(trainer.runner, frozen, genomes, task, seeds)
                         else:
                             ev.chunk_size, ev.wire = chunk, wire
                             t0 = time.perf_counter()
@@ -232,8 +233,9 @@ def measure(args) -> dict:
                         row[f"{label}_worker_eval_max_s"] = max(st["eval_s"])
                 trainer.runner = runners[2]
                 m = min(n, 100)
-                survived = runners[2].run(trainer.network(frozen, extra=(genomes[:m], task.name)), m, task,
-                                          make_schedule(task, trainer.sim.control_hz, seeds[0])).survived
+                net = build_network(trainer.layout, frozen, candidates=genomes[:m],
+                                    candidate_inputs=task_inputs(trainer.layout, task.name))
+                survived = runners[2].run(net, m, task, make_schedule(task, trainer.sim.control_hz, seeds[0])).survived
                 row["full_episode_fraction"] = float(np.mean(survived) / round(task.seconds * trainer.sim.control_hz))
                 row.update(serial_part(spec, n, args.seconds))
                 row["load_after"] = os.getloadavg()[0]
@@ -245,14 +247,14 @@ def measure(args) -> dict:
                 g1 = genomes_all[:1]
                 trainer.runner = runners[1]
                 ev.evaluate(frozen, g1, tiny_task, seeds)
-                local_fitness(trainer, frozen, g1, tiny_task, seeds)
+                local_fitness(trainer.runner, frozen, g1, tiny_task, seeds)
                 lat = []
                 for _ in range(20):
                     t0 = time.perf_counter()
                     ev.evaluate(frozen, g1, tiny_task, seeds)
                     a = time.perf_counter() - t0
                     t0 = time.perf_counter()
-                    local_fitness(trainer, frozen, g1, tiny_task, seeds)
+                    local_fitness(trainer.runner, frozen, g1, tiny_task, seeds)
                     lat.append(a - (time.perf_counter() - t0))
                 r["ray_round_trip_s"] = statistics.median(lat)
                 r["module_json_bytes"] = [len(ev._module(m)[1]) for m in frozen]

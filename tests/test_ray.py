@@ -78,7 +78,7 @@ def local_run(spec):
 
     class Recorder:
         def evaluate(self, frozen, genomes, task, seeds):
-            f = local_fitness(t, frozen, genomes, task, seeds)
+            f = local_fitness(t.runner, frozen, genomes, task, seeds)
             calls.append((list(frozen), copy.deepcopy(genomes), task, list(seeds), f))
             return f
 

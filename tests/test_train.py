@@ -12,7 +12,8 @@ import pytest
 from blender_hierneat.sim.control.controller import Controller
 from blender_hierneat.sim.training.events import EventLog, read_events
 from blender_hierneat.sim.neat.genome import ControllerError
-from blender_hierneat.sim.control.playback import controller_network, evaluate_controller, play
+from blender_hierneat.sim.control.controller import build_network
+from blender_hierneat.sim.control.playback import evaluate_controller, play
 from blender_hierneat.sim.rig.spec import RigSpec
 from blender_hierneat.sim.physics.tasks import make_schedule
 from blender_hierneat.sim.training.trainer import Trainer, TrainSettings
@@ -149,13 +150,14 @@ def test_controller_round_trip_and_bitwise_playback(trained):
     others = [m.genome for m in ctl.modules[:1]]  # any differently shaped genomes
     t.frozen = ctl.modules[:-1]
     sched = make_schedule(task, t.sim.control_hz, seed=99)
-    net = t.network(t.frozen, extra=([others[0], g, others[0]], task.name))
+    net = build_network(t.layout, t.frozen, candidates=[others[0], g, others[0]],
+                        candidate_inputs=ctl.modules[-1].inputs)
     in_batch = t.runner.run(net, 3, task, sched)
     # ... and the loaded controller, alone, on the same episode
     from blender_hierneat.sim.physics.episodes import EpisodeRunner
 
     runner = EpisodeRunner(loaded.compiled_model(), loaded.layout, nthread=1)
-    alone = runner.run(controller_network(loaded), 1, task, sched)
+    alone = runner.run(build_network(loaded.layout, loaded.modules), 1, task, sched)
     assert alone.fitness[0].tobytes() == in_batch.fitness[1].tobytes()
     assert alone.survived[0] == in_batch.survived[1]
 
@@ -166,12 +168,13 @@ def test_empty_new_module_changes_nothing(trained):
     t, ctl, _, _ = trained
     task = t.settings.stage_task("standing")
     sched = make_schedule(task, t.sim.control_hz, seed=5)
-    frozen_only = t.runner.run(t.network(ctl.modules), 1, task, sched, record=True)
+    frozen_only = t.runner.run(build_network(t.layout, ctl.modules), 1, task, sched, record=True)
     empty = copy.deepcopy(ctl.modules[0].genome)
     empty.connections.clear()
     for k in [k for k in empty.nodes if k >= t.layout.n_outputs]:
         del empty.nodes[k]
-    with_empty = t.runner.run(t.network(ctl.modules, extra=([empty], "standing")), 1, task, sched, record=True)
+    net = build_network(t.layout, ctl.modules, candidates=[empty], candidate_inputs=ctl.modules[-1].inputs)
+    with_empty = t.runner.run(net, 1, task, sched, record=True)
     assert frozen_only.record["qpos"].tobytes() == with_empty.record["qpos"].tobytes()
     assert frozen_only.fitness.tobytes() == with_empty.fitness.tobytes()
 
@@ -321,7 +324,7 @@ def test_a_diverging_or_nan_individual_fails_with_fitness_zero_and_the_others_go
     from blender_hierneat.sim.physics.episodes import FAIL_DIVERGED
 
     t, ctl, _, _ = trained
-    good = t.network(ctl.modules)
+    good = build_network(t.layout, ctl.modules)
 
     class HalfNaN:
         """Individuals 0 and 2 command NaN targets; 1 and 3 play the trained controller."""

@@ -19,6 +19,7 @@ from typing import Optional, Sequence
 from ..physics.layout import CONTROL_INPUTS, Layout, make_layout
 from ..physics.mjcf import CompiledModel, SimSettings, build_mjcf, compile_model
 from ..neat.genome import ControllerError, NeatSettings, make_neat_config
+from ..neat.network import compile_networks
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigError, RigSpec
 from ..util.jsonio import atomic_write_text, load_json_file, strict_json_loads
@@ -74,14 +75,16 @@ class Controller:
         return [m.name for m in self.modules]
 
     def enabled_flags(self, enabled: Optional[Sequence[str]]) -> list[bool]:
-        """Per module, on or off, from a list of module names (None: all on)."""
+        """Per module, on or off (None: all on). A module is on when its task (``Module.task.name``)
+        or its own name is listed, so "reaching" switches on a baseline's one reaching module too.
+        A name that is neither is an error naming this controller's modules."""
         if enabled is None:
             return [True] * len(self.modules)
-        names = self.module_names()
-        unknown = [e for e in enabled if e not in names]
+        known = {m.name for m in self.modules} | {m.task.name for m in self.modules}
+        unknown = [e for e in enabled if e not in known]
         if unknown:
-            raise ControllerError(f"unknown module(s) {unknown}; this controller has {names}")
-        return [n in enabled for n in names]
+            raise ControllerError(f"unknown module(s) {unknown}; this controller has {self.module_names()}")
+        return [m.name in enabled or m.task.name in enabled for m in self.modules]
 
     # ------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
@@ -193,3 +196,24 @@ def masked(genome, allowed: set):
     """A read-only view of a genome without connections from inputs it may not read."""
     conns = {k: c for k, c in genome.connections.items() if k[0] >= 0 or k[0] in allowed}
     return SimpleNamespace(key=genome.key, nodes=genome.nodes, connections=conns)
+
+
+def build_network(layout: Layout, modules: Sequence[Module], *, enabled: Optional[Sequence[bool]] = None,
+                  candidates: Optional[Sequence] = None, candidate_inputs: Sequence[str] = (), copies: int = 1):
+    """The one network builder, for training, playback and the Ray worker alike.
+
+    ``modules``: frozen modules in order, each reading only its stored ``Module.inputs``;
+    ``enabled``: per module on/off (None: all on; an off module contributes nothing).
+    Without ``candidates``: ``copies`` identical individuals. With ``candidates`` (evolving
+    genomes that read ``candidate_inputs``): one individual per candidate, the modules plus
+    that genome (always on). Returns a :class:`..neat.network.BatchedNet`."""
+    index = {name: -(i + 1) for i, name in enumerate(layout.inputs)}
+    frozen = [masked(m.genome, {index[n] for n in m.inputs}) for m in modules]
+    if candidates is None:
+        individuals = [frozen] * copies
+    else:
+        allowed = {index[n] for n in candidate_inputs}
+        individuals = [frozen + [masked(g, allowed)] for g in candidates]
+        if enabled is not None:
+            enabled = list(enabled) + [True]
+    return compile_networks(individuals, layout.n_inputs, layout.n_outputs, module_enabled=enabled)

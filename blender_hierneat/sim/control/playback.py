@@ -12,9 +12,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .controller import Controller, masked, task_inputs
+from .controller import Controller, build_network
 from ..physics.episodes import FAIL_FELL, FAIL_NAMES, EpisodeRunner
-from ..neat.network import compile_networks
 from ..physics.tasks import PushSettings, ReachSettings, default_task, make_schedule
 from .trajectory import trajectory_from_states
 
@@ -27,15 +26,6 @@ class ZeroNet:
 
     def activate(self, x: np.ndarray) -> np.ndarray:
         return np.zeros((len(x), self.n_outputs))
-
-
-def controller_network(ctl: Controller, enabled: Optional[Sequence[str]] = None, copies: int = 1):
-    """The controller's network with the named modules on (None: all), ``copies`` times in a batch."""
-    flags = ctl.enabled_flags(enabled)
-    index = {name: -(i + 1) for i, name in enumerate(ctl.layout.inputs)}
-    genomes = [masked(m.genome, {index[n] for n in task_inputs(ctl.layout, m.task.name)}) for m in ctl.modules]
-    return compile_networks([genomes] * copies, ctl.layout.n_inputs, ctl.layout.n_outputs,
-                            module_enabled=flags)
 
 
 # The behaviour targets of each module (issue 11): what "trained" means, checked on episodes
@@ -119,7 +109,7 @@ def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = N
     """
     cm = ctl.compiled_model()
     runner = EpisodeRunner(cm, ctl.layout, nthread=workers)
-    net = controller_network(ctl, enabled, copies=trials)
+    net = build_network(ctl.layout, ctl.modules, enabled=ctl.enabled_flags(enabled), copies=trials)
     out: dict = {"trials": trials, "seed": seed, "modules": list(enabled) if enabled is not None else ctl.module_names()}
     seeds = [seed + 1000 * i for i in range(trials)]
 
@@ -156,7 +146,7 @@ def play(ctl: Controller, *, enabled: Optional[Sequence[str]] = None, seconds: f
         if tw.shape != (sched.control_steps, 3):
             raise ValueError(f"target_world must be ({sched.control_steps}, 3), got {tw.shape}")
         sched.target_world = tw
-    net = controller_network(ctl, enabled, copies=1)
+    net = build_network(ctl.layout, ctl.modules, enabled=ctl.enabled_flags(enabled))
     res = runner.run(net, 1, task, sched, record=True, terminate=False)
     rec = res.record
     xpos = rec["xpos"][:, 0, 1:1 + len(ctl.spec.bodies)]

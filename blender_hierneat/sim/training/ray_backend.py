@@ -10,11 +10,11 @@ Design (DESIGN.md section 7):
 
 * One **actor per worker** (``num_workers``, default one per CPU of the cluster),
   each holding the MuJoCo model compiled once from the RigSpec JSON and the
-  SimSettings, and an :class:`~.evaluate.EpisodeRunner` on ``nthread`` threads
+  SimSettings, and an :class:`..physics.episodes.EpisodeRunner` on ``nthread`` threads
   (default 1: one single-threaded actor per CPU; MuJoCo's batch is bitwise the
-  same at any thread count). The actor evaluates with :func:`.train.local_fitness`
-  on a :class:`.train.Trainer` built exactly as the driver's, so there is one
-  evaluation code path.
+  same at any thread count). The actor evaluates with :func:`.trainer.local_fitness`
+  on an EpisodeRunner built exactly as the driver's Trainer builds its own, so there
+  is one evaluation code path (and one network builder, ``control.controller.build_network``).
 * **Genomes travel in chunks** as compact JSON text, never pickled. By default
   (``wire="network"``) a genome is sent as what its network reads: its key,
   hidden nodes ``[key, bias, response, activation, aggregation]`` and its enabled
@@ -23,7 +23,7 @@ Design (DESIGN.md section 7):
   ``genome_to_dict`` dicts, validated by ``genome_from_dict``: about 6x the bytes,
   5x the encoding time on the driver (serial work) and 6x the decoding time on
   the workers (measured: docs/scaling.md). A genome's fitness does not depend on
-  its batch-mates (bitwise, in batches of two or more: see ``_chunks``), so
+  its batch-mates (bitwise; see ``_chunks``), so
   chunks may go to any worker in any order.
 * **Frozen modules** are sent to each actor once, cached there by the SHA-256 of
   their JSON; tasks travel as ``TaskSettings`` dicts.
@@ -158,17 +158,20 @@ def module_payload(module, config) -> tuple[str, bytes]:
 
 
 class _Worker:
-    """The actor: a Trainer built like the driver's (model, layout, EpisodeRunner), no evolution."""
+    """The actor: the model, layout and EpisodeRunner built as the driver's Trainer builds them."""
 
     def __init__(self, rig_json: str, sim: dict, nthread: int):
-        from ..physics.mjcf import SimSettings
+        from ..physics.episodes import EpisodeRunner
+        from ..physics.layout import make_layout
+        from ..physics.mjcf import SimSettings, build_mjcf, compile_model
         from ..neat.genome import NeatSettings, make_neat_config
         from ..rig.spec import RigSpec
-        from .trainer import Trainer, TrainSettings
 
         spec = RigSpec.from_json(rig_json)
-        self.owner = Trainer(spec, TrainSettings(), workers=nthread, sim=SimSettings.from_dict(sim))
-        lay = self.owner.layout
+        settings = SimSettings.from_dict(sim)
+        self.xml = build_mjcf(spec, settings)
+        lay = make_layout(spec.dof_names)
+        self.runner = EpisodeRunner(compile_model(spec, settings, xml=self.xml), lay, nthread=nthread)
         self.config = make_neat_config(lay.n_inputs, lay.n_outputs, NeatSettings())
         self.modules: dict = {}          # sha256 -> Module
         self.chunks = 0
@@ -177,7 +180,7 @@ class _Worker:
         from ..control.controller import mjcf_hash
 
         return {"pid": os.getpid(), "host": socket.gethostname(), "versions": _versions(),
-                "mjcf_sha256": mjcf_hash(self.owner.xml), "layout": self.owner.layout.to_dict()}
+                "mjcf_sha256": mjcf_hash(self.xml), "layout": self.runner.layout.to_dict()}
 
     def evaluate(self, frozen: list, new_modules: dict, chunk: bytes, task: dict, seeds: list,
                  wire: str = "network") -> dict:
@@ -204,7 +207,7 @@ class _Worker:
         else:
             genomes = [genome_from_dict(d, self.config) for d in items]
         t1 = time.perf_counter()
-        fit = local_fitness(self.owner, [self.modules[h] for h in frozen], genomes,
+        fit = local_fitness(self.runner, [self.modules[h] for h in frozen], genomes,
                             TaskSettings.from_dict(task), seeds)
         self.chunks += 1
         return {"fitness": np.asarray(fit, np.float64), "pid": os.getpid(),
@@ -396,11 +399,12 @@ class RayEvaluator:
     def _chunks(self, genomes: list) -> list[tuple[int, int]]:
         """Contiguous spans, never of one genome when there are more (see below).
 
-        The local evaluator's rest-pose error sums ``(theta - target)**2`` over DoFs with
-        ``np.sum(axis=1)`` on a fancy-indexed, hence non-contiguous, array: sequentially for
-        a batch of two or more, pairwise for a batch of one, which can differ in the last
-        bit (measured: 2 of 116 genomes). Chunks of two or more reproduce a local batch of
-        two or more bit for bit; a lone genome is evaluated alone either way."""
+        The rule dates from when the episode errors were summed with numpy's ``sum(axis=1)``
+        (pairwise for one row, sequential for more: the last bit differed for 2 of 116
+        genomes). They are now added column by column (``physics.episodes.row_sums``), the
+        same bits for any batch size (tests/test_train.py compares a genome alone with the
+        same genome in a batch of three), so the minimum of two only keeps the chunking
+        these tests and the scaling figures were measured with."""
         n = len(genomes)
         size = self.chunk_size or math.ceil(n / self.num_workers)
         if n >= 2:

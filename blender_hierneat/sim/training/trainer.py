@@ -26,7 +26,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..control.controller import Controller, Module, masked, mjcf_hash, task_inputs
+from ..control.controller import Controller, Module, build_network, mjcf_hash, task_inputs
 from ..control.playback import (DEFAULT_TARGETS, ZeroNet, posing_figures, reaching_figures, standing_figures,
                                target_met)
 from ..physics.episodes import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
@@ -36,7 +36,6 @@ from ..physics.mjcf import SimSettings, build_mjcf, compile_model
 from ..neat.evolution import Evolution
 from ..neat.genome import ControllerError, make_neat_config
 from ..neat.serial import genome_from_dict, genome_to_dict
-from ..neat.network import compile_networks
 from ..rig.spec import RigSpec
 from ..util.jsonio import atomic_write_text, load_json_file, strict_json_loads
 from ..physics.tasks import TaskSettings, fitness_max, make_schedule, match_dofs
@@ -106,22 +105,6 @@ class Trainer:
         self.history: list[dict] = []
         self.final_pool: list = []          # the last evaluated generation's best genomes
         self._pd_cache: dict = {}           # PD-alone survival on validation episodes
-        self.input_index = {name: -(i + 1) for i, name in enumerate(self.layout.inputs)}
-
-    # ------------------------------------------------------------ networks
-    def _allowed(self, task_name: str) -> set:
-        return {self.input_index[n] for n in task_inputs(self.layout, task_name)}
-
-    def network(self, modules: Sequence[tuple], enabled: Optional[Sequence[bool]] = None, extra=None):
-        """The network of frozen modules (Module list) plus, per individual, one evolving genome."""
-        frozen = [masked(m.genome, self._allowed(m.task.name)) for m in modules]
-        if extra is None:
-            return compile_networks([frozen], self.layout.n_inputs, self.layout.n_outputs,
-                                    module_enabled=enabled)
-        genomes, task_name = extra
-        allowed = self._allowed(task_name)
-        individuals = [frozen + [masked(g, allowed)] for g in genomes]
-        return compile_networks(individuals, self.layout.n_inputs, self.layout.n_outputs)
 
     # ------------------------------------------------------------ evaluation
     def evaluate_genomes(self, genomes: list, task: TaskSettings, seeds: Sequence[int]) -> np.ndarray:
@@ -130,7 +113,7 @@ class Trainer:
             raise Cancelled()
         if self.evaluator is not None:
             return np.asarray(self.evaluator.evaluate(self.frozen, genomes, task, seeds), float)
-        return local_fitness(self, self.frozen, genomes, task, seeds, cancel=self.cancel_requested)
+        return local_fitness(self.runner, self.frozen, genomes, task, seeds, cancel=self.cancel_requested)
 
     def _fitness_function(self, stage: str, task: TaskSettings):
         def fitness(genome_items, config):
@@ -208,7 +191,8 @@ class Trainer:
         task = module.task
         n = s.validation_trials
         seeds = [derive_seed(s.seed, stage, "validate", i) for i in range(n)]
-        net = self.network(self.frozen, extra=([module.genome] * n, task.name))
+        net = build_network(self.layout, self.frozen, candidates=[module.genome] * n,
+                            candidate_inputs=module.inputs)
         targets = {**DEFAULT_TARGETS, **s.targets}
         if task.name == "posing":
             figures = posing_figures(self.runner, net, task, seeds)
@@ -345,21 +329,22 @@ class Trainer:
         self.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
 
 
-def local_fitness(owner, frozen: Sequence[Module], genomes: list, task: TaskSettings, seeds: Sequence[int],
-                  cancel: Optional[threading.Event] = None) -> np.ndarray:
-    """The evaluation every backend must reproduce: each genome with the frozen modules,
-    one lock-stepped episode per seed (``make_schedule(task, hz, seed)``), mean fitness.
+def local_fitness(runner: EpisodeRunner, frozen: Sequence[Module], genomes: list, task: TaskSettings,
+                  seeds: Sequence[int], cancel: Optional[threading.Event] = None) -> np.ndarray:
+    """The evaluation every backend must reproduce: each genome with the frozen modules
+    (:func:`..control.controller.build_network`), one lock-stepped episode per seed
+    (``make_schedule(task, hz, seed)``) on ``runner``, mean fitness, shape (len(genomes),).
 
-    ``owner`` provides ``network(frozen, extra=(genomes, task_name))``, ``runner`` and ``sim``
-    (a Trainer, or a remote worker built the same way). A genome's fitness does not depend
-    on which other genomes share its batch (bitwise), so chunks may go anywhere."""
-    net = owner.network(frozen, extra=(genomes, task.name))
+    A genome's fitness does not depend on which other genomes share its batch (bitwise),
+    so chunks may go anywhere (the Ray worker calls this on its own runner)."""
+    net = build_network(runner.layout, frozen, candidates=genomes,
+                        candidate_inputs=task_inputs(runner.layout, task.name))
     total = np.zeros(len(genomes))
     for sd in seeds:
         if cancel is not None and cancel.is_set():
             raise Cancelled()
-        sched = make_schedule(task, owner.sim.control_hz, sd)
-        total += owner.runner.run(net, len(genomes), task, sched, cancel=cancel).fitness
+        sched = make_schedule(task, runner.control_hz, sd)
+        total += runner.run(net, len(genomes), task, sched, cancel=cancel).fitness
     return total / len(seeds)
 
 

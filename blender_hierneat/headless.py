@@ -266,17 +266,17 @@ def bake(pkg, args, arm, controller) -> None:
         raise HeadlessError("--bake needs a controller: --train, --controller C.json or --trajectory T.json")
     ctl_mod = importlib.import_module(pkg.__name__ + ".ops.playback")
     try:
-        names = ctl_mod.load_controller(controller).module_names()
+        ctl = ctl_mod.load_controller(controller)
     except (OSError, ValueError) as exc:
         raise HeadlessError(f"controller: {exc}") from None
-    on = names if not args.modules_on else [m.strip() for m in args.modules_on.split(",") if m.strip()]
-    bases = {n[len("baseline_"):] if n.startswith("baseline_") else n for n in names}
-    bad = [m for m in on if m not in bases and m not in names]
-    if bad:
-        raise HeadlessError(f"--modules-on: the controller has no module(s) {', '.join(bad)} "
-                            f"(it has {', '.join(names)})")
-    for m in ("posing", "standing", "reaching"):
-        setattr(pb, f"use_{m}", m in on or f"baseline_{m}" in on)
+    on = None if not args.modules_on else [m.strip() for m in args.modules_on.split(",") if m.strip()]
+    try:       # the panel's toggles are per task: a module is on when the request names it or its task
+        flags = ctl.enabled_flags(on)
+    except ValueError as exc:
+        raise HeadlessError(f"--modules-on: {exc}") from None
+    for m, flag in zip(ctl.modules, flags):
+        setattr(pb, f"use_{m.task.name}", flag)
+    on = [m.name for m, flag in zip(ctl.modules, flags) if flag]
     pb.pushes, pb.reach, pb.seed = args.pushes, args.reach or bool(args.target_object), args.play_seed
     pb.reach_target = None
     if args.target_object:

@@ -13,7 +13,8 @@ from blender_hierneat.sim.control.controller import Controller
 from blender_hierneat.sim.training.events import EventLog, read_events
 from blender_hierneat.sim.neat.genome import ControllerError
 from blender_hierneat.sim.control.controller import build_network
-from blender_hierneat.sim.control.playback import evaluate_controller, play
+from blender_hierneat.sim.control.playback import PlaybackRequest, ZeroNet, evaluate_controller, play
+from blender_hierneat.sim.physics.episodes import EpisodeRunner
 from blender_hierneat.sim.rig.spec import RigSpec
 from blender_hierneat.sim.physics.tasks import make_schedule
 from blender_hierneat.sim.training.trainer import Trainer, TrainSettings
@@ -180,17 +181,38 @@ def test_empty_new_module_changes_nothing(trained):
 
 
 def test_modules_switch_off_at_playback(trained):
+    """A module switched off contributes nothing: "posing only" plays bit for bit what a
+    controller holding only the posing module plays, and "none" what PD alone plays."""
+    from dataclasses import replace
+
     _, ctl, _, _ = trained
-    on, _ = play(ctl, seconds=2.0, fps=25, pushes=True, seed=1)
-    off, _ = play(ctl, enabled=["posing"], seconds=2.0, fps=25, pushes=True, seed=1)
-    none, _ = play(ctl, enabled=[], seconds=2.0, fps=25, pushes=True, seed=1)
-    assert on.frame_count == off.frame_count == 50
-    a = np.array(on.rotations["upper_arm_r"])
-    b = np.array(off.rotations["upper_arm_r"])
-    c = np.array(none.rotations["upper_arm_r"])
-    assert not np.allclose(a, b) and not np.allclose(b, c)
+    req = PlaybackRequest(pushes=True, seed=1, seconds=2.0, fps=25)
+    on, _ = play(ctl, req)
+    off, _ = play(ctl, replace(req, modules=("posing",)))
+    none, res_none = play(ctl, replace(req, modules=()))
+    assert on.frame_count == off.frame_count == none.frame_count == 50
+    posing_only, _ = play(replace(ctl, modules=ctl.modules[:1]), req)
+    assert off.to_json() == posing_only.to_json()
+    _, task, sched = req.episode(ctl)
+    runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=1)
+    pd_alone = runner.run(ZeroNet(ctl.layout.n_outputs), 1, task, sched, record=True, terminate=False)
+    assert res_none.record["qpos"].tobytes() == pd_alone.record["qpos"].tobytes()
+    assert not np.array_equal(on.rotations["upper_arm_r"], off.rotations["upper_arm_r"])   # standing acts
+    assert not np.array_equal(off.rotations["upper_arm_r"], none.rotations["upper_arm_r"])  # posing acts
     with pytest.raises(ControllerError, match="unknown module"):
-        play(ctl, enabled=["dancing"], seconds=1.0)
+        play(ctl, replace(req, modules=("dancing",), seconds=1.0))
+
+
+def test_modules_are_switched_by_their_task_not_their_name(trained):
+    from dataclasses import replace
+
+    _, ctl, _, _ = trained
+    assert [m.task.name for m in ctl.modules] == ["posing", "standing"]
+    assert ctl.enabled_flags(["standing", "reaching"]) == [False, True]      # no reaching module: nothing more
+    renamed = replace(ctl, modules=[replace(m, name=f"baseline_{m.name}") for m in ctl.modules])
+    assert renamed.enabled_flags(["posing"]) == [True, False]
+    assert renamed.enabled_flags(["baseline_standing"]) == [False, True]
+    assert renamed.enabled_flags(None) == [True, True]
 
 
 def test_evaluate_reports_the_figures(trained):

@@ -24,7 +24,7 @@ from . import bake as bake_mod
 from . import export as export_mod
 from . import playback as playback_mod
 from . import report_panel
-from .props import BLEND_RELATIVE, enabled_modules, import_options
+from .props import BLEND_RELATIVE, import_options, playback_request
 from .rig_create import build_armature
 from .rig_extract import extract_rigspec, find_armature
 
@@ -179,13 +179,13 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
                 ctl = playback_mod.load_controller(resolve_path(path, "controller file"))
                 bake_mod.check_bake_target(arm, [b.bone for b in ctl.spec.bodies],   # before simulating
                                            f"the controller (trained on rig {ctl.spec.name!r})")
-                enabled = enabled_modules(pb, ctl.module_names())
-                target = pb.reach_target if pb.reach else None
-                traj, result = playback_mod.play_for_scene(scene, arm, ctl, enabled=enabled, pushes=pb.pushes,
-                                                           reach=pb.reach, target=target, seed=pb.seed)
-                what = (f"modules {', '.join(enabled) or 'none (PD only)'}"
-                        f"{'; pushes' if pb.pushes else ''}"
-                        f"{'; reach target ' + (repr(target.name) if target else 'random') if pb.reach else ''}: "
+                request = playback_request(pb)
+                target = pb.reach_target if request.reach else None
+                traj, result = playback_mod.play_for_scene(scene, arm, ctl, request, target=target)
+                on = [m.name for m, f in zip(ctl.modules, ctl.enabled_flags(request.modules)) if f]
+                what = (f"modules {', '.join(on) or 'none (PD only)'}"
+                        f"{'; pushes' if request.pushes else ''}"
+                        f"{'; reach target ' + (repr(target.name) if target else 'random') if request.reach else ''}: "
                         f"{playback_mod.describe(ctl, traj, result)}")
             if self.save_trajectory:
                 traj.save(resolve_path(self.save_trajectory, "trajectory output path"))

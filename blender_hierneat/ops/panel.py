@@ -192,21 +192,21 @@ def _wrap(text: str, width: int) -> list[str]:
     return textwrap.wrap(text, width, break_long_words=True, break_on_hyphens=False) or [""]
 
 
-def _controller_modules(path: str) -> tuple[list[str], str]:
-    """The modules of the controller file (cached by the loader), or ([], why not)."""
+def _controller(path: str) -> tuple[object, str]:
+    """The controller in the file (cached by the loader), or (None, why not)."""
     if not path:
-        return [], "no controller yet: train one or choose a file"
+        return None, "no controller yet: train one or choose a file"
     if path.startswith("//") and not bpy.data.filepath:
-        return [], "the path is relative to an unsaved .blend"
+        return None, "the path is relative to an unsaved .blend"
     full = bpy.path.abspath(path)
     if not os.path.isfile(full):
-        return [], "controller file not found"
+        return None, "controller file not found"
     try:
         from .playback import load_controller
 
-        return load_controller(full).module_names(), ""
+        return load_controller(full), ""
     except Exception as exc:                 # the panel must draw whatever the file holds
-        return [], f"unreadable controller: {exc}"
+        return None, f"unreadable controller: {exc}"
 
 
 def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
@@ -216,16 +216,16 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
     if pb.source == "CONTROLLER":
         col.prop(pb, "controller_path", text="")
         path = pb.controller_path or context.window_manager.hierneat_job.controller
-        names, why = _controller_modules(path)
+        ctl, why = _controller(path)
         if why:
             draw_wrapped(col, context, why, icon="INFO")
         else:
             row = col.row(align=True)
-            bases = [n[len("baseline_"):] if n.startswith("baseline_") else n for n in names]
+            tasks = {m.task.name for m in ctl.modules}
             for m in MODULES:
-                if m in bases:
+                if m in tasks:
                     row.prop(pb, f"use_{m}", toggle=True)
-            if any(n.startswith("baseline_") for n in names):
+            if ctl.baseline:
                 col.label(text="Baseline: one network", icon="INFO")
         col = layout.column(align=True)
         col.prop(pb, "pushes")

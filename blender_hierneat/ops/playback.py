@@ -1,22 +1,25 @@
 """Playing a controller for the scene (``hierneat.bake`` with a controller).
 
 What is simulated comes from :func:`..sim.control.playback.play`; this module only
-turns the scene into its arguments: the duration from the frame range and
-fps, the enabled modules from the panel's toggles, and the reach target from
-a scene object's world position, sampled on the scene frames and resampled to
-the controller's control steps (50 Hz).
+completes the panel's :class:`..sim.control.playback.PlaybackRequest` (built by
+``props.playback_request``) with the scene: the duration from the frame range and
+fps, and the reach target from a scene object's world position, sampled on the
+scene frames and resampled to the controller's control steps (50 Hz).
 """
 
 from __future__ import annotations
 
 import math
 import os
-from typing import Optional, Sequence
+from dataclasses import replace
+from typing import Optional
 
 import bpy
 import numpy as np
 
+from ..sim.control import playback as sim_playback
 from ..sim.control.controller import Controller
+from ..sim.control.playback import PlaybackRequest
 from ..sim.control.trajectory import Trajectory
 from .bake import scene_fps
 
@@ -92,13 +95,13 @@ def world_to_sim_offset(arm_obj: bpy.types.Object, ctl: Controller) -> np.ndarra
     return np.asarray(root.pos, float) - head
 
 
-def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Controller, *,
-                   enabled: Optional[Sequence[str]], pushes: bool, reach: bool,
-                   target: Optional[bpy.types.Object], seed: int, frame_start: Optional[int] = None,
-                   frame_end: Optional[int] = None, fps: Optional[float] = None):
-    """Simulate ``ctl`` over the scene's frame range at its fps; returns ``(Trajectory, episode result)``.
-
-    ``target``: with ``reach``, the reach target follows this object (None: random targets)."""
+def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Controller,
+                   request: PlaybackRequest, *, target: Optional[bpy.types.Object] = None,
+                   frame_start: Optional[int] = None, frame_end: Optional[int] = None,
+                   fps: Optional[float] = None):
+    """Simulate ``ctl`` as ``request`` says over the scene's frame range at its fps; returns
+    ``(Trajectory, episode result)``. The request's length and frame rate become the scene's;
+    ``target``: with ``request.reach``, the reach target follows this object (None: random targets)."""
     frame_start = scene.frame_start if frame_start is None else int(frame_start)
     frame_end = scene.frame_end if frame_end is None else int(frame_end)
     fps = scene_fps(scene) if fps is None else float(fps)
@@ -107,26 +110,20 @@ def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Contr
     hz = ctl.sim.control_hz
     seconds, steps = control_steps(frame_end - frame_start + 1, fps, hz)
     target_world = None
-    if reach and target is not None:
+    if request.reach and target is not None:
         target_world = sample_world_positions(scene, target, frame_start, fps, steps, hz) + \
             world_to_sim_offset(arm_obj, ctl)
-    from ..sim.control.playback import play
-
-    return play(ctl, enabled=list(enabled) if enabled is not None else None, seconds=seconds, fps=fps,
-                pushes=pushes, reach=reach, seed=seed, target_world=target_world)
+    return sim_playback.play(ctl, replace(request, seconds=seconds, fps=fps, target_world=target_world))
 
 
-def fall_time(ctl: Controller, result, head_drop: float = 0.35) -> Optional[float]:
-    """Seconds into the episode when the head first is ``head_drop`` m below its starting height
-    (the tasks' fall rule), or None. Playback runs on after a fall, so its failure code stays 0;
-    this reads the head from the recorded body positions (one per control step)."""
-    rec = getattr(result, "record", None) or {}
-    if "xpos" not in rec or not len(rec["xpos"]):
+def fall_time(ctl: Controller, result) -> Optional[float]:
+    """Seconds into the episode at the end of the first control step that met the fall rule
+    (``sim.physics.tasks.fallen``), or None. Playback runs on after a fall, so its failure code
+    stays 0; the episode records the step (``result.fall_step``)."""
+    step = getattr(result, "fall_step", None)
+    if step is None or step[0] < 0:
         return None
-    head = 1 + [b.name for b in ctl.spec.bodies].index(ctl.spec.roles.head)     # MuJoCo body 0 is the world
-    z = np.asarray(rec["xpos"])[:, 0, head, 2]
-    low = np.flatnonzero(z < z[0] - head_drop)
-    return float((low[0] + 1) / ctl.sim.control_hz) if len(low) else None
+    return float((step[0] + 1) / ctl.sim.control_hz)
 
 
 def describe(ctl: Controller, traj: Trajectory, result) -> str:

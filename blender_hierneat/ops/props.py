@@ -17,6 +17,8 @@ The operators turn these into plain ``sim`` dataclasses (:func:`import_options`)
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
+from ..sim.control.playback import PlaybackRequest
+from ..sim.physics.tasks import TASKS
 from ..sim.rig.armature import ImportOptions
 from ..sim.rig.spec import ROLE_NAMES
 
@@ -92,7 +94,7 @@ class HIERNEAT_PG_rig(bpy.types.PropertyGroup):
         return {r: getattr(self, f"role_{r}").strip() for r in ROLE_NAMES if getattr(self, f"role_{r}").strip()}
 
 
-MODULES = ("posing", "standing", "reaching")
+MODULES = TASKS          # the one list of modules (sim/physics/tasks.py), in training order
 
 
 class HIERNEAT_PG_training(bpy.types.PropertyGroup):
@@ -179,14 +181,13 @@ def import_options(rig: HIERNEAT_PG_rig) -> ImportOptions:
                          keep_twist_bones=rig.keep_twist_bones, visual_meshes=rig.visual_meshes, total_mass=rig.total_mass, roles=rig.roles_dict())
 
 
-def enabled_modules(playback: HIERNEAT_PG_playback, names: list[str]) -> list[str]:
-    """The controller's modules whose playback toggle is on (``baseline_reaching`` follows Reaching)."""
-    out = []
-    for name in names:
-        base = name[len("baseline_"):] if name.startswith("baseline_") else name
-        if getattr(playback, f"use_{base}", True):
-            out.append(name)
-    return out
+def playback_request(playback: HIERNEAT_PG_playback) -> PlaybackRequest:
+    """The panel's playback settings as the one request ``sim`` resolves: the modules by task
+    (a baseline's reaching module follows Reaching), pushes, the reach cycle, the seed. The
+    scene-dependent parts (frame range, fps, a target object's path) are added by
+    :func:`.playback.play_for_scene`."""
+    return PlaybackRequest(modules=tuple(m for m in TASKS if getattr(playback, f"use_{m}")),
+                           pushes=playback.pushes, reach=playback.reach, seed=playback.seed)
 
 
 CLASSES = (HIERNEAT_PG_rig, HIERNEAT_PG_training, HIERNEAT_PG_playback, HIERNEAT_PG_scene)

@@ -258,14 +258,15 @@ def cmd_evaluate(args) -> int:
 
 def cmd_play(args) -> int:
     from .control.controller import Controller
-    from .control.playback import play
+    from .control.playback import PlaybackRequest, play
 
     ctl = Controller.load(args.controller)
-    traj, res = play(ctl, enabled=_modules_arg(args.modules), seconds=args.seconds, fps=args.fps,
-                     pushes=args.pushes, reach=args.reach, seed=args.seed)
+    request = PlaybackRequest(modules=_modules_arg(args.modules), pushes=args.pushes, reach=args.reach,
+                              seed=args.seed, seconds=args.seconds, fps=args.fps)
+    traj, res = play(ctl, request)
     if args.out:
         traj.save(args.out)
-    print(json.dumps({"frames": traj.frame_count, "fps": traj.fps, "fell": bool(res.failure[0] != 0),
+    print(json.dumps({"frames": traj.frame_count, "fps": traj.fps, "fell": bool(res.fall_step[0] >= 0),
                       "reach_end_errors_m": [round(e, 4) for e in res.reach_end_errors[0]],
                       "out": args.out}))
     return 0

@@ -9,7 +9,7 @@ bpy = pytest.importorskip("bpy", reason=BPY_REASON)
 from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 from blender_hierneat.ops import playback as playback_mod  # noqa: E402
-from blender_hierneat.ops.props import enabled_modules  # noqa: E402
+from blender_hierneat.ops.props import playback_request  # noqa: E402
 from blender_hierneat.sim.control import playback as sim_playback  # noqa: E402
 from blender_hierneat.sim.control.trajectory import Trajectory  # noqa: E402
 
@@ -109,9 +109,9 @@ def test_the_reach_target_follows_the_animated_empty_at_the_control_rate(control
     seen = {}
     real_play = sim_playback.play
 
-    def spy(ctl, **kw):
-        seen.update(kw)
-        return real_play(ctl, **kw)
+    def spy(ctl, request):
+        seen.update(vars(request))
+        return real_play(ctl, request)
 
     monkeypatch.setattr(sim_playback, "play", spy)
     scene.frame_set(7)
@@ -120,7 +120,7 @@ def test_the_reach_target_follows_the_animated_empty_at_the_control_rate(control
     steps = int(np.ceil(25 * 50 / 24))
     tw = seen["target_world"]
     assert tw.shape == (steps, 3) and seen["seconds"] == pytest.approx(steps / 50)
-    assert seen["enabled"] == ["standing", "reaching"] and seen["reach"] and seen["fps"] == 24
+    assert seen["modules"] == ("standing", "reaching") and seen["reach"] and seen["fps"] == 24
     t = np.arange(steps) / 50.0                                       # control step k starts at k/50 s
     x = np.clip(t * 24 / 24 * 0.48, 0, 0.48)                          # 0.48 m over 24 frames = 1 s
     assert np.allclose(tw[:, 0], x, atol=1e-6) and np.allclose(tw[:, 1:], [-0.4, 1.2], atol=1e-6)
@@ -138,13 +138,14 @@ def test_control_steps_cover_every_frame():
         assert int(np.floor(steps / 50 * fps + 1e-9)) >= frames
 
 
-def test_toggles_map_onto_the_controllers_modules():
+def test_toggles_become_one_playback_request():
     pb = bpy.context.scene.hierneat.playback
     pb.use_posing, pb.use_standing, pb.use_reaching = True, False, True
-    assert enabled_modules(pb, ["posing", "standing", "reaching"]) == ["posing", "reaching"]
-    assert enabled_modules(pb, ["baseline_reaching"]) == ["baseline_reaching"]
+    pb.pushes, pb.reach, pb.seed = True, False, 7
+    req = playback_request(pb)
+    assert (req.modules, req.pushes, req.reach, req.seed) == (("posing", "reaching"), True, False, 7)
     pb.use_reaching = False
-    assert enabled_modules(pb, ["baseline_reaching"]) == []
+    assert playback_request(pb).modules == ("posing",)
 
 
 def test_bad_controller_files_are_clear(tmp_path):

@@ -23,7 +23,7 @@ from ..neat.network import compile_networks
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigError, RigSpec
 from ..util.jsonio import atomic_write_text, load_json_file, strict_json_loads
-from ..physics.tasks import TaskSettings
+from ..physics.tasks import TASKS, TaskSettings
 
 CONTROLLER_FORMAT = "hierneat-controller/1"
 MAX_CONTROLLER_BYTES = 256 * 1024 * 1024
@@ -76,11 +76,12 @@ class Controller:
 
     def enabled_flags(self, enabled: Optional[Sequence[str]]) -> list[bool]:
         """Per module, on or off (None: all on). A module is on when its task (``Module.task.name``)
-        or its own name is listed, so "reaching" switches on a baseline's one reaching module too.
-        A name that is neither is an error naming this controller's modules."""
+        or its own name is listed, so "reaching" switches on a baseline's one reaching module too;
+        a task this controller has no module for switches nothing on. Any other name is an error
+        naming this controller's modules."""
         if enabled is None:
             return [True] * len(self.modules)
-        known = {m.name for m in self.modules} | {m.task.name for m in self.modules}
+        known = {m.name for m in self.modules} | set(TASKS)
         unknown = [e for e in enabled if e not in known]
         if unknown:
             raise ControllerError(f"unknown module(s) {unknown}; this controller has {self.module_names()}")

@@ -7,7 +7,7 @@ builder), so what you see is what evolution scored.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -126,31 +126,58 @@ def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = N
     return out
 
 
-def play(ctl: Controller, *, enabled: Optional[Sequence[str]] = None, seconds: float = 10.0, fps: float = 30.0,
-         pushes: bool = False, reach: bool = False, seed: int = 0, target_world: Optional[np.ndarray] = None,
-         push_settings: Optional[PushSettings] = None, workers: int = 1):
-    """Play the controller; returns (Trajectory at ``fps``, the episode result).
+@dataclass(frozen=True)
+class PlaybackRequest:
+    """One playback, as the panel, headless.py and the CLI describe it; :func:`play` resolves it once.
 
-    pushes: random pushes (the standing task's, or ``push_settings``); reach: run the reach FSM
-    (targets sampled from ``seed``, or ``target_world`` (K, 3) per control step: a moving target).
+    modules: the modules switched on, by task name (``Module.task.name``: "reaching" also switches
+      on a baseline's one reaching module) or module name; None: all. An unknown name is an error.
+    pushes: random pushes at the pelvis (``push_settings``, default the standing task's 50-150 N).
+    reach: run the reach FSM; its targets come from ``seed``, or follow ``target_world``, shape
+      ``(control steps, 3)`` in world metres (a moving target; the steps cover ``seconds``).
+    seed: the pushes' and random targets' seed. seconds, fps: length and frame rate of the trajectory.
     """
-    cm = ctl.compiled_model()
-    runner = EpisodeRunner(cm, ctl.layout, nthread=workers)
+
+    modules: Optional[tuple] = None
+    pushes: bool = False
+    reach: bool = False
+    seed: int = 0
+    target_world: Optional[np.ndarray] = field(default=None, compare=False)
+    push_settings: Optional[PushSettings] = None
+    seconds: float = 10.0
+    fps: float = 30.0
+
+    def __post_init__(self):
+        if self.modules is not None:
+            object.__setattr__(self, "modules", tuple(self.modules))
+
+    def episode(self, ctl: Controller):
+        """(module flags, task, schedule) of this request on ``ctl``: the reaching task's settings
+        (the controller's, else the default) with pushes and the reach FSM on or off."""
+        flags = ctl.enabled_flags(self.modules)
+        base = next((m.task for m in ctl.modules if m.task.name == "reaching"), None) or default_task("reaching")
+        task = replace(base, pushes=(self.push_settings or PushSettings()) if self.pushes else None,
+                       reach=(base.reach or ReachSettings()) if self.reach else None)
+        sched = make_schedule(task, ctl.sim.control_hz, self.seed, seconds=self.seconds)
+        if self.target_world is not None:
+            tw = np.asarray(self.target_world, float)
+            if tw.shape != (sched.control_steps, 3):
+                raise ValueError(f"target_world must be ({sched.control_steps}, 3), got {tw.shape}")
+            sched.target_world = tw
+        return flags, task, sched
+
+
+def play(ctl: Controller, request: PlaybackRequest = PlaybackRequest(), *, workers: int = 1):
+    """Play the controller as ``request`` says; returns (Trajectory at ``request.fps``, the episode result)."""
+    flags, task, sched = request.episode(ctl)
+    runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=workers)
     hz = ctl.sim.control_hz
-    base = next((m.task for m in ctl.modules if m.task.name == "reaching"), None) or default_task("reaching")
-    task = replace(base, pushes=(push_settings or PushSettings()) if pushes else None,
-                   reach=(base.reach or ReachSettings()) if reach else None)
-    sched = make_schedule(task, hz, seed, seconds=seconds)
-    if target_world is not None:
-        tw = np.asarray(target_world, float)
-        if tw.shape != (sched.control_steps, 3):
-            raise ValueError(f"target_world must be ({sched.control_steps}, 3), got {tw.shape}")
-        sched.target_world = tw
-    net = build_network(ctl.layout, ctl.modules, enabled=ctl.enabled_flags(enabled))
+    net = build_network(ctl.layout, ctl.modules, enabled=flags)
     res = runner.run(net, 1, task, sched, record=True, terminate=False)
     rec = res.record
     xpos = rec["xpos"][:, 0, 1:1 + len(ctl.spec.bodies)]
     xquat = rec["xquat"][:, 0, 1:1 + len(ctl.spec.bodies)]
+    fps = request.fps
     xpos, xquat = resample(xpos, xquat, hz, fps)
     events = []
     for ev in sched.to_events(hz):

@@ -23,7 +23,7 @@ import numpy as np
 from ..util.geometry import from_heading, heading
 from .layout import InputBuilder, Layout, targets_from_outputs
 from .mjcf import CompiledModel
-from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fitness_fw, match_dofs
+from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fallen, fitness_fw, match_dofs
 
 class Cancelled(Exception):
     """The episode (and so the job) was asked to stop (SIGTERM, Ctrl-C, cancel, parent gone)."""
@@ -48,6 +48,7 @@ class EpisodeResult:
     reach_end_errors: list = field(default_factory=list)   # per individual: list of m
     pose_rms_end: Optional[np.ndarray] = None               # rad, over J, at the last step
     record: Optional[dict] = None                           # playback: arrays per control step
+    fall_step: Optional[np.ndarray] = None                  # (B,) first control step ending fallen, -1: none
 
 
 def row_sums(a: np.ndarray) -> np.ndarray:
@@ -162,6 +163,7 @@ class EpisodeRunner:
         prev_reach = np.zeros(n, bool)
         recorded = {"xpos": [], "xquat": [], "qpos": [], "phase": [], "target": [], "force": []} if record else None
         pose_sq = np.zeros(n)
+        fall_step = np.full(n, -1, np.int64)
 
         for k in range(K):
             if cancel is not None and k % CANCEL_CHECK_STEPS == 0 and cancel.is_set():
@@ -222,9 +224,9 @@ class EpisodeRunner:
             sums["torque"][live] += torque_sq[live]
             sums["rest_pose_end"][live] = pose_sq[live]
 
+            fell = live & fallen(sens[:, s["head_pos"]][:, 2], self.rest_head_z, task.fall_head_drop)
+            fall_step[fell & (fall_step < 0)] = k
             if terminate:
-                head_z = sens[:, s["head_pos"]][:, 2]
-                fell = live & (head_z < self.rest_head_z - task.fall_head_drop)
                 failure[fell & (failure == 0)] = FAIL_FELL
                 bad_com = np.zeros(n, bool)
                 if task.max_com_error is not None:
@@ -254,7 +256,7 @@ class EpisodeRunner:
         fitness[failure == FAIL_DIVERGED] = 0.0
         rms = np.sqrt(pose_sq / max(int(jmask.sum()), 1))
         result = EpisodeResult(fitness=fitness, survived=survived, failure=failure, errors=errors,
-                               reach_end_errors=reach_end, pose_rms_end=rms)
+                               reach_end_errors=reach_end, pose_rms_end=rms, fall_step=fall_step)
         if record:
             result.record = {k: np.array(v) for k, v in recorded.items()}
         return result

@@ -18,8 +18,7 @@ import numpy as np
 
 from ..rig.report import MassRow, mass_rows
 from .mjcf import CompiledModel, SimSettings, compile_model, rest_overlaps
-
-FALL_HEAD_DROP = 0.35    # fallen once the head is this far (m) below its rest height
+from .tasks import FALL_HEAD_DROP, fallen  # noqa: F401  (FALL_HEAD_DROP: the rule's default drop, m)
 GIVE_WAY_RAD = 0.2       # a joint has given way once it is this far (rad) from its rest angle
 SATURATED = 0.98         # an actuator at this fraction of its torque limit is saturated
 
@@ -67,7 +66,7 @@ def _run(cm: CompiledModel, seconds: float, support: Optional[np.ndarray] = None
             j = int(np.argmax(err))
             if err[j] > GIVE_WAY_RAD:
                 give_way = (i + 1, j, float(err[j]), bool(abs(d.actuator_force[j]) >= SATURATED * limits[j]))
-        if fall is None and d.sensordata[head][2] < head0 - FALL_HEAD_DROP:
+        if fall is None and fallen(d.sensordata[head][2], head0):
             fall = i + 1
     warnings = {mujoco.mjtWarning(k).name: int(w.number) for k, w in enumerate(d.warning) if w.number}
     return _Run(nstep, float(m.opt.timestep), fall, diverged, drift, warnings, com_exit, give_way)

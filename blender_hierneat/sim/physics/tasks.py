@@ -32,6 +32,14 @@ TASKS = ("posing", "standing", "reaching")
 PHASE_REACH = 1
 PHASE_RETURN = 0
 
+FALL_HEAD_DROP = 0.35       # m: fallen once the head is this far below its rest height
+
+
+def fallen(head_z, rest_head_z: float, head_drop: float = FALL_HEAD_DROP):
+    """The one fall rule (training, playback, the PD-alone check): the head (scalar or array,
+    world z in m) more than ``head_drop`` below its height in the rest pose."""
+    return head_z < rest_head_z - head_drop
+
 
 @dataclass
 class PushSettings:
@@ -69,7 +77,7 @@ class TaskSettings:
     scales: dict = field(default_factory=dict)           # objective -> error that counts as x = 1
     pose_dofs: Optional[list] = None                     # the set J: DoF names/patterns/@groups (None: all)
     target_pose: dict = field(default_factory=dict)      # dof -> target angle (rad); others 0 (rest)
-    fall_head_drop: float = 0.35                         # m below the rest head height: failed
+    fall_head_drop: float = FALL_HEAD_DROP               # m below the rest head height: failed (see fallen)
     max_com_error: float = 0.30                          # m from the COM target: failed (None: off)
     max_pose_rms: Optional[float] = None                 # rad, per-step RMS over J: failed
     pushes: Optional[PushSettings] = None

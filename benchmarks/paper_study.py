@@ -44,6 +44,7 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
+from blender_hierneat.sim.control.controller import build_network, task_inputs  # noqa: E402
 from blender_hierneat.sim.control.playback import ZeroNet  # noqa: E402
 from blender_hierneat.sim.physics.tasks import PushSettings, ReachSettings, fitness_max, make_schedule  # noqa: E402
 from blender_hierneat.sim.rig.files import find_rig  # noqa: E402
@@ -147,7 +148,8 @@ def score_final_task(trainer, record, final_task, episodes: int) -> list:
     scores = [None] * len(record)
     for (stage, n_frozen), idx in _networks(trainer, record):
         genomes = [record[i]["genome"] for i in idx]
-        net = trainer.network(trainer.frozen[:n_frozen], extra=(genomes, record[idx[0]]["task"]))
+        net = build_network(trainer.layout, trainer.frozen[:n_frozen], candidates=genomes,
+                            candidate_inputs=task_inputs(trainer.layout, record[idx[0]]["task"]))
         total = np.zeros(len(idx))
         for e in range(episodes):
             sched = make_schedule(final_task, hz, HELD_OUT + e)
@@ -162,7 +164,8 @@ def behaviour(trainer, frozen, genomes, task_name, trials: int, pd_survival: flo
     measures them: posing RMS (median), standing survival (10 s, default pushes), reach error
     (median of the reach ends, 3 cycles) and falls while reaching; and which targets are met."""
     s, hz, n = trainer.settings, trainer.sim.control_hz, len(genomes)
-    net = trainer.network(frozen, extra=([g for _ in range(trials) for g in genomes], task_name))
+    net = build_network(trainer.layout, frozen, candidates=[g for _ in range(trials) for g in genomes],
+                        candidate_inputs=task_inputs(trainer.layout, task_name))
     seeds = [HELD_OUT + 1000 + t for t in range(trials)]
 
     def run(task, seconds, offset, terminate=True):

@@ -28,6 +28,12 @@ class ZeroNet:
         return np.zeros((len(x), self.n_outputs))
 
 
+def controller_network(ctl: Controller, enabled: Optional[Sequence[str]] = None, copies: int = 1):
+    """The controller's network with the named modules (or tasks) on (None: all), ``copies`` times
+    in a batch: :func:`.controller.build_network` on all its modules."""
+    return build_network(ctl.layout, ctl.modules, enabled=ctl.enabled_flags(enabled), copies=copies)
+
+
 # The behaviour targets of each module (issue 11): what "trained" means, checked on episodes
 # whose seeds no selection used. Training stops a module when its target is met.
 DEFAULT_TARGETS = {
@@ -109,7 +115,7 @@ def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = N
     """
     cm = ctl.compiled_model()
     runner = EpisodeRunner(cm, ctl.layout, nthread=workers)
-    net = build_network(ctl.layout, ctl.modules, enabled=ctl.enabled_flags(enabled), copies=trials)
+    net = controller_network(ctl, enabled, copies=trials)
     out: dict = {"trials": trials, "seed": seed, "modules": list(enabled) if enabled is not None else ctl.module_names()}
     seeds = [seed + 1000 * i for i in range(trials)]
 

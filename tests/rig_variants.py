@@ -42,10 +42,10 @@ def _as_user_rig(bones):
     return bones
 
 
-def _build(bones, like, name, total_mass, **options):
+def _build(bones, like, name, total_mass, scale=1.0, **options):
     options.setdefault("gains", "load")
-    return build_rigspec(bones, like.roles, name=name, total_mass=total_mass, hand_site=like.hand_site,
-                         notes=f"test variant {name}", **options)
+    return build_rigspec(bones, like.roles, name=name, total_mass=total_mass,
+                         hand_site=tuple(scale * np.asarray(like.hand_site)), notes=f"test variant {name}", **options)
 
 
 def scaled(height: float, **options):
@@ -57,7 +57,7 @@ def scaled(height: float, **options):
         b.length *= k
         b.vertices = k * np.asarray(b.vertices, float)
     like = make_default_rig()
-    return _build(bones, like, f"humanoid16_{round(height * 100)}cm", 70.0 * k ** 3, **options)
+    return _build(bones, like, f"humanoid16_{round(height * 100)}cm", 70.0 * k ** 3, scale=k, **options)
 
 
 def large_as_user_rig(**options):

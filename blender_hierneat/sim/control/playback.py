@@ -186,7 +186,7 @@ def play(ctl: Controller, request: PlaybackRequest = PlaybackRequest(), *, worke
     fps = request.fps
     xpos, xquat = resample(xpos, xquat, hz, fps)
     events = []
-    for ev in sched.to_events(hz):
+    for ev in sched.scaled(runner.scale).to_events(hz):     # the pushes and targets as applied to this rig
         frame = int(round(ev.pop("time") * fps))
         if 0 <= frame < len(xpos):
             events.append({"frame": frame, **ev})

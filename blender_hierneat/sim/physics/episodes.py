@@ -23,7 +23,7 @@ import numpy as np
 from ..util.geometry import from_heading, heading
 from .layout import InputBuilder, Layout, targets_from_outputs
 from .mjcf import CompiledModel
-from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fallen, fitness_fw, match_dofs
+from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fallen, fitness_fw, match_dofs, task_scale
 
 class Cancelled(Exception):
     """The episode (and so the job) was asked to stop (SIGTERM, Ctrl-C, cancel, parent gone)."""
@@ -77,6 +77,7 @@ class EpisodeRunner:
         self._hand_rel: dict = {}
         self.substeps = cm.settings.substeps
         self.control_hz = cm.settings.control_hz
+        self.scale = task_scale(cm.spec)     # reach distances and push forces for this rig's size
 
     def rest_hand_rel(self, task: TaskSettings) -> np.ndarray:
         """Hand minus right shoulder (world, m) in the task's target pose: where "return" goes."""
@@ -112,13 +113,15 @@ class EpisodeRunner:
             terminate: bool = True, cancel=None) -> EpisodeResult:
         """Run one episode of ``n`` individuals; ``net.activate(x (n, n_in)) -> (n, n_out)``.
 
-        ``schedule``: one Schedule for all, or a list of n (one per individual, same length).
+        ``schedule``: one Schedule for all, or a list of n (one per individual, same length), in
+        the default humanoid's numbers: the runner scales them to this rig (``self.scale``).
         ``cancel``: a threading.Event; when set, the episode stops within CANCEL_CHECK_STEPS
         control steps by raising Cancelled (a partial episode is never scored).
         """
         import mujoco.batch
 
         schedules = schedule if isinstance(schedule, (list, tuple)) else [schedule]
+        schedules = [sc.scaled(self.scale) for sc in schedules]
         if len(schedules) not in (1, n):
             raise ValueError(f"need 1 or {n} schedules, got {len(schedules)}")
         K = schedules[0].control_steps

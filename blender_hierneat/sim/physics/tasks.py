@@ -249,6 +249,35 @@ def fitness_max(task: TaskSettings) -> float:
     return float(100.0 * np.prod([1.0 + w for w in task.weights.values()]))
 
 
+# ---------------------------------------------------------------- the rig's size
+REFERENCE_ARM_M = 0.66       # the default humanoid: right shoulder to the hand site at rest (m)
+REFERENCE_MASS_KG = 70.0     # the default humanoid's total mass
+
+
+@dataclass(frozen=True)
+class TaskScale:
+    """How a rig's episodes scale the task's numbers, which are the default humanoid's: reach
+    distances (targets relative to the shoulder) by arm length, push forces by total mass."""
+
+    reach: float = 1.0
+    push: float = 1.0
+
+
+def task_scale(spec) -> TaskScale:
+    """The rig's TaskScale: arm length (right shoulder to hand site at rest) / REFERENCE_ARM_M and
+    total mass / REFERENCE_MASS_KG, rounded to 4 decimals (so the default humanoid's are exactly 1
+    and its episodes are bit for bit what they were, and the last bits of a float sum on another
+    CPU cannot change a rig's episodes)."""
+    from ..util.geometry import forward_kinematics, quat_to_mat
+
+    xpos, xquat = forward_kinematics(spec.bodies)
+    index = {b.name: i for i, b in enumerate(spec.bodies)}
+    h = index[spec.roles.right_hand]
+    hand = xpos[h] + quat_to_mat(xquat[h]) @ np.asarray(spec.hand_site, float)
+    arm = float(np.linalg.norm(hand - xpos[index[spec.roles.right_shoulder]]))
+    return TaskScale(reach=round(arm / REFERENCE_ARM_M, 4), push=round(spec.total_mass / REFERENCE_MASS_KG, 4))
+
+
 # ---------------------------------------------------------------- schedules
 @dataclass
 class Push:
@@ -273,6 +302,14 @@ class Schedule:
             if p.start_step <= k < p.start_step + p.steps:
                 f += p.force
         return f
+
+    def scaled(self, scale: TaskScale) -> "Schedule":
+        """This episode for a rig of another size: push forces x ``scale.push``, reach targets
+        (relative to the shoulder) x ``scale.reach``; a given world target stays as it is.
+        (x 1.0 changes no bit.)"""
+        pushes = [Push(p.start_step, p.steps, tuple(float(f) * scale.push for f in p.force)) for p in self.pushes]
+        return Schedule(control_steps=self.control_steps, pushes=pushes, phase=self.phase,
+                        target_rel=self.target_rel * scale.reach, target_world=self.target_world)
 
     def to_events(self, control_hz: float) -> list:
         events = [{"time": p.start_step / control_hz, "type": "push", "force": list(map(float, p.force)),

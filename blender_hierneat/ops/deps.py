@@ -243,10 +243,10 @@ class HIERNEAT_OT_report(bpy.types.Operator):
 def report(level: str, message: str) -> None:
     """Report ``message`` (level INFO, WARNING or ERROR) where the user sees it: the status bar and
     the Info log of the first window (a modal :class:`HIERNEAT_OT_report`); printed in background mode."""
-    print(f"{level.title()}: {message}", flush=True)
     wm = bpy.context.window_manager
     windows = list(getattr(wm, "windows", [])) if wm is not None else []
     if bpy.app.background or not windows:
+        print(f"{level.title()}: {message}", flush=True)      # Blender prints window reports itself
         return
     window = windows[0]
     try:
@@ -302,28 +302,49 @@ def draw_dependencies(layout, context, preferences_panel: bool = False) -> None:
     inst = _installer
     if inst is not None and inst.state == "RUNNING":
         col.label(text=f"Installing ({time.monotonic() - inst.started:.0f} s)...", icon="SORTTIME")
-        for line in inst.lines[-2:]:
-            col.label(text=line[-60:])
+        if inst.lines:
+            draw_wrapped(col, context, inst.lines[-1], limit=3)
         return
     if inst is not None and inst.state == "FAILED":
-        box = col.box()
-        for i, line in enumerate(_wrap(inst.message, 40)):
-            box.label(text=line, icon="ERROR" if i == 0 else "BLANK1")
+        draw_wrapped(col.box(), context, inst.message, icon="ERROR")
     if missing:
         box = col.box()
         box.label(text=f"Missing for Python {PYVER}:", icon="ERROR")
         for name, why in missing.items():
-            for i, line in enumerate(_wrap(f"{name}: {why}", 40)):
-                box.label(text=line, icon="BLANK1")
+            package = REQUIREMENTS[name].split("==")[0]
+            draw_wrapped(box, context, package if why.startswith("ModuleNotFoundError") else f"{package}: {why}",
+                         icon="BLANK1")
         box.operator("hierneat.install_dependencies", icon="IMPORT")
     elif preferences_panel:
         col.label(text=f"numpy, mujoco, neat-python: found (Python {PYVER})", icon="CHECKMARK")
 
 
-def _wrap(text: str, width: int) -> list:
+def wrap(text: str, width: int) -> list:
+    """``text`` in lines of at most ``width`` characters (long words broken, nothing dropped)."""
     import textwrap
 
     return textwrap.wrap(text, width, break_long_words=True, break_on_hyphens=False) or [""]
+
+
+def wrap_width(context, margin: int = 36) -> int:
+    """Characters of label text that fit across the region as it is now (about 7 px a character;
+    the default sidebar, 229 px, holds 27)."""
+    region = getattr(context, "region", None)
+    width = getattr(region, "width", 0) or 229
+    scale = getattr(getattr(context.preferences, "system", None), "ui_scale", 1.0) or 1.0
+    return max(16, int((width - margin) / (7.0 * scale)))
+
+
+def draw_wrapped(layout, context, text: str, icon: str = "NONE", limit: int = 0) -> None:
+    """``text`` as labels wrapped to the region's width (never cut), the icon on the first line;
+    ``limit``: at most that many lines (the last one ends in an ellipsis)."""
+    width = wrap_width(context)
+    lines = wrap(text, width)
+    if limit and len(lines) > limit:
+        lines = lines[:limit - 1] + [" ".join(lines[limit - 1:])[:width - 1] + "…"]
+    col = layout.column(align=True)
+    for i, line in enumerate(lines):
+        col.label(text=line, icon=icon if i == 0 else ("BLANK1" if icon != "NONE" else "NONE"))
 
 
 class HIERNEAT_OT_install_dependencies(bpy.types.Operator):

@@ -21,6 +21,7 @@ from ..sim.rig.files import DEFAULT_RIG, find_rig
 from ..sim.control.trajectory import Trajectory, TrajectoryError
 from ..sim.neat.genome import ControllerError
 from . import bake as bake_mod
+from . import baking
 from . import export as export_mod
 from . import playback as playback_mod
 from . import report_panel
@@ -162,6 +163,19 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
     save_trajectory: StringProperty(name="Save Trajectory", subtype="FILE_PATH", default="",
                                     options={"SKIP_SAVE"} | BLEND_RELATIVE,
                                     description="Also write the simulated trajectory here (JSON)")
+    worker: EnumProperty(name="Simulate In", default="AUTO", options={"SKIP_SAVE"},
+                         items=(("AUTO", "Auto", "A worker process with a window (Blender stays responsive), "
+                                                 "this process in background mode"),
+                                ("WORKER", "Worker", "A worker process; the keys are written when it is done"),
+                                ("HERE", "Here", "This process; the keys are written before the operator returns")),
+                         description="Where a controller is simulated")
+
+    @classmethod
+    def poll(cls, context: bpy.types.Context) -> bool:
+        if baking.running():
+            cls.poll_message_set("a bake is running; cancel it first")
+            return False
+        return True
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def go() -> set[str]:
@@ -181,12 +195,19 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
                                            f"the controller (trained on rig {ctl.spec.name!r})")
                 request = playback_request(pb)
                 target = pb.reach_target if request.reach else None
-                traj, result = playback_mod.play_for_scene(scene, arm, ctl, request, target=target)
                 on = [m.name for m, f in zip(ctl.modules, ctl.enabled_flags(request.modules)) if f]
                 what = (f"modules {', '.join(on) or 'none (PD only)'}"
                         f"{'; pushes' if request.pushes else ''}"
-                        f"{'; reach target ' + (repr(target.name) if target else 'random') if request.reach else ''}: "
-                        f"{playback_mod.describe(ctl, traj, result)}")
+                        f"{'; reach target ' + (repr(target.name) if target else 'random') if request.reach else ''}")
+                if self.worker == "WORKER" or (self.worker == "AUTO" and not bpy.app.background):
+                    full = playback_mod.scene_request(scene, arm, ctl, request, target=target)
+                    save = resolve_path(self.save_trajectory, "trajectory output path") if self.save_trajectory else ""
+                    job = baking.start(context, arm, resolve_path(path, "controller file"), full, what, save)
+                    self.report({"INFO"}, f"baking in the background ({full.seconds:.1f} s of simulation, "
+                                          f"worker pid {job.pid})")
+                    return {"FINISHED"}
+                traj, result = playback_mod.play_for_scene(scene, arm, ctl, request, target=target)
+                what += f": {playback_mod.describe(ctl, traj, result)}"
             if self.save_trajectory:
                 traj.save(resolve_path(self.save_trajectory, "trajectory output path"))
             action = bake_mod.bake_trajectory(arm, traj, scene=scene)

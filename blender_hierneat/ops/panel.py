@@ -15,6 +15,8 @@ import bpy
 
 from ..sim.rig.spec import ROLE_NAMES
 from ..sim.training.jobs import can_resume
+from .baking import draw_bake
+from .deps import draw_wrapped, wrap_width  # noqa: F401 - wrap_width: the tests measure labels with it
 from .props import MODULES
 from .training import module_history
 
@@ -74,25 +76,6 @@ def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
         layout.label(text="Select an armature", icon="INFO")
     for drawer in RIG_REPORT_DRAWERS:
         drawer(layout, context)
-
-
-def wrap_width(context: bpy.types.Context, margin: int = 36) -> int:
-    """Characters of label text that fit across the sidebar as it is now (about 7 px a character)."""
-    region = getattr(context, "region", None)
-    width = getattr(region, "width", 0) or 229
-    scale = getattr(getattr(context.preferences, "system", None), "ui_scale", 1.0) or 1.0
-    return max(16, int((width - margin) / (7.0 * scale)))
-
-
-def draw_wrapped(layout: bpy.types.UILayout, context: bpy.types.Context, text: str, icon: str = "NONE",
-                 limit: int = 0) -> None:
-    """``text`` as labels wrapped to the sidebar's width (never cut), the icon on the first line."""
-    lines = _wrap(text, wrap_width(context))
-    if limit and len(lines) > limit:
-        lines = lines[:limit - 1] + [" ".join(lines[limit - 1:])[:wrap_width(context) - 1] + "…"]
-    col = layout.column(align=True)
-    for i, line in enumerate(lines):
-        col.label(text=line, icon=icon if i == 0 else ("BLANK1" if icon != "NONE" else "NONE"))
 
 
 def format_seconds(seconds: float) -> str:
@@ -186,12 +169,6 @@ def _finished_modules(job) -> list:
     return out
 
 
-def _wrap(text: str, width: int) -> list[str]:
-    import textwrap
-
-    return textwrap.wrap(text, width, break_long_words=True, break_on_hyphens=False) or [""]
-
-
 def _controller(path: str) -> tuple[object, str]:
     """The controller in the file (cached by the loader), or (None, why not)."""
     if not path:
@@ -234,7 +211,8 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
         sub.enabled = pb.reach
         sub.prop(pb, "reach_target")
         col.prop(pb, "seed")
-        layout.operator("hierneat.bake", text="Bake Controller", icon="REC")
+        if not draw_bake(layout, context):
+            layout.operator("hierneat.bake", text="Bake Controller", icon="REC")
     else:
         col.prop(pb, "trajectory_path", text="")
         op = layout.operator("hierneat.bake", text="Bake Trajectory", icon="REC")

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..sim.control import playback as sim_playback
 from ..sim.control.controller import Controller
-from ..sim.control.playback import PlaybackRequest
+from ..sim.control.playback import PlaybackRequest, describe, fall_time  # noqa: F401 - the bake report
 from ..sim.control.trajectory import Trajectory
 from .bake import scene_fps
 
@@ -95,13 +95,13 @@ def world_to_sim_offset(arm_obj: bpy.types.Object, ctl: Controller) -> np.ndarra
     return np.asarray(root.pos, float) - head
 
 
-def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Controller,
-                   request: PlaybackRequest, *, target: Optional[bpy.types.Object] = None,
-                   frame_start: Optional[int] = None, frame_end: Optional[int] = None,
-                   fps: Optional[float] = None):
-    """Simulate ``ctl`` as ``request`` says over the scene's frame range at its fps; returns
-    ``(Trajectory, episode result)``. The request's length and frame rate become the scene's;
-    ``target``: with ``request.reach``, the reach target follows this object (None: random targets)."""
+def scene_request(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Controller,
+                  request: PlaybackRequest, *, target: Optional[bpy.types.Object] = None,
+                  frame_start: Optional[int] = None, frame_end: Optional[int] = None,
+                  fps: Optional[float] = None) -> PlaybackRequest:
+    """``request`` completed by the scene: its length and frame rate become the frame range's and
+    the scene's; with ``request.reach`` and a ``target`` object, the target's world position per
+    control step (``target_world``; None: random targets)."""
     frame_start = scene.frame_start if frame_start is None else int(frame_start)
     frame_end = scene.frame_end if frame_end is None else int(frame_end)
     fps = scene_fps(scene) if fps is None else float(fps)
@@ -113,29 +113,14 @@ def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Contr
     if request.reach and target is not None:
         target_world = sample_world_positions(scene, target, frame_start, fps, steps, hz) + \
             world_to_sim_offset(arm_obj, ctl)
-    return sim_playback.play(ctl, replace(request, seconds=seconds, fps=fps, target_world=target_world))
+    return replace(request, seconds=seconds, fps=fps, target_world=target_world)
 
 
-def fall_time(ctl: Controller, result) -> Optional[float]:
-    """Seconds into the episode at the end of the first control step that met the fall rule
-    (``sim.physics.tasks.fallen``), or None. Playback runs on after a fall, so its failure code
-    stays 0; the episode records the step (``result.fall_step``)."""
-    step = getattr(result, "fall_step", None)
-    if step is None or step[0] < 0:
-        return None
-    return float((step[0] + 1) / ctl.sim.control_hz)
-
-
-def describe(ctl: Controller, traj: Trajectory, result) -> str:
-    """One line on what happened in a played episode."""
-    pushes = sum(1 for e in traj.events if e.get("type") == "push")
-    parts = [f"{traj.frame_count} frames"]
-    if pushes:
-        parts.append(f"{pushes} push(es)")
-    errs = list(result.reach_end_errors[0]) if getattr(result, "reach_end_errors", None) else []
-    if errs:
-        parts.append(f"reach error {np.median(errs) * 100:.0f} cm" +
-                     (f" (median of {len(errs)} reaches)" if len(errs) > 1 else ""))
-    fell = fall_time(ctl, result)
-    parts.append(f"fell at {fell:.1f} s" if fell is not None else "stayed up")
-    return ", ".join(parts)
+def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Controller,
+                   request: PlaybackRequest, *, target: Optional[bpy.types.Object] = None,
+                   frame_start: Optional[int] = None, frame_end: Optional[int] = None,
+                   fps: Optional[float] = None):
+    """Simulate ``ctl`` as ``request`` says over the scene's frame range at its fps, in this
+    process (:func:`scene_request`); returns ``(Trajectory, episode result)``."""
+    return sim_playback.play(ctl, scene_request(scene, arm_obj, ctl, request, target=target,
+                                                frame_start=frame_start, frame_end=frame_end, fps=fps))

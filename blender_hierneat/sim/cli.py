@@ -256,20 +256,74 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+TARGET_FORMAT = "hierneat-target/1"
+
+
+def _target_file(path: str):
+    """A reach target per control step: JSON ``{"format": "hierneat-target/1", "target_world": [[x, y, z], ...]}``."""
+    import numpy as np
+
+    from .util.jsonio import load_json_file, strict_json_loads
+
+    data = load_json_file(path, "target file", 64 << 20, ValueError,
+                          lambda text: strict_json_loads(text, path, ValueError))
+    if not isinstance(data, dict) or data.get("format") != TARGET_FORMAT:
+        raise ValueError(f"{path}: not a {TARGET_FORMAT} file")
+    tw = np.asarray(data.get("target_world"), dtype=np.float64)
+    if tw.ndim != 2 or tw.shape[1] != 3 or not np.all(np.isfinite(tw)):
+        raise ValueError(f"{path}: target_world must be finite [[x, y, z], ...], got shape {tw.shape}")
+    return tw
+
+
+def _watch_stdin_then_exit() -> None:
+    """Leave when stdin closes (the parent, e.g. Blender, is gone)."""
+    import threading
+
+    def watch():
+        try:
+            while sys.stdin.read(4096):
+                pass
+        except (OSError, ValueError):
+            pass
+        os._exit(3)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def cmd_play(args) -> int:
     from .control.controller import Controller
-    from .control.playback import PlaybackRequest, play
+    from .control.playback import PlaybackRequest, describe, fall_time, play
+    from .training.events import EventLog
 
     ctl = Controller.load(args.controller)
-    request = PlaybackRequest(modules=_modules_arg(args.modules), pushes=args.pushes, reach=args.reach,
-                              seed=args.seed, seconds=args.seconds, fps=args.fps)
-    traj, res = play(ctl, request)
-    if args.out:
-        traj.save(args.out)
-    print(json.dumps({"frames": traj.frame_count, "fps": traj.fps, "fell": bool(res.fall_step[0] >= 0),
-                      "reach_end_errors_m": [round(e, 4) for e in res.reach_end_errors[0]],
-                      "out": args.out}))
-    return 0
+    request = PlaybackRequest(modules=() if args.pd_only else _modules_arg(args.modules), pushes=args.pushes,
+                              reach=args.reach, seed=args.seed, seconds=args.seconds, fps=args.fps,
+                              target_world=_target_file(args.target_file) if args.target_file else None)
+    events = EventLog(args.events, progress=False) if args.events else None
+    if args.watch_stdin:
+        _watch_stdin_then_exit()
+    try:
+        def progress(k, steps):
+            if events is not None:
+                events.emit("progress", step=int(k), steps=int(steps))
+
+        traj, res = play(ctl, request, progress=progress)
+        if args.out:
+            traj.save(args.out)
+        summary = {"frames": traj.frame_count, "fps": traj.fps, "fell": bool(res.fall_step[0] >= 0),
+                   "fell_at_s": fall_time(ctl, res), "reach_end_errors_m": [round(e, 4) for e in res.reach_end_errors[0]],
+                   "description": describe(ctl, traj, res), "out": args.out}
+        if events is not None:
+            events.emit("done", **summary)
+        print(json.dumps(summary))
+        return 0
+    except Exception as exc:
+        if events is not None:
+            events.emit("error", message=f"{type(exc).__name__}: {exc}")
+        raise
+    finally:
+        if events is not None:
+            events.close()
 
 
 def cmd_plot(args) -> int:
@@ -359,8 +413,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=_positive_float, default=30.0)
     p.add_argument("--pushes", action="store_true", help="random pushes at the pelvis")
     p.add_argument("--reach", action="store_true", help="run the reach FSM with random targets")
+    p.add_argument("--pd-only", action="store_true", help="every module off: the rest pose held by PD control")
+    p.add_argument("--target-file", help=f"with --reach: the target per control step ({TARGET_FORMAT} JSON)")
     p.add_argument("--seed", type=_seed_arg, default=0)
     p.add_argument("--out", help="Trajectory JSON")
+    p.add_argument("--events", help="append progress and the outcome here (JSON lines)")
+    p.add_argument("--watch-stdin", action="store_true", help="stop when stdin closes (parent died)")
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("plot", help="fitness vs generation and wall time from event files (PNG)")

@@ -160,3 +160,91 @@ def test_bad_controller_files_are_clear(tmp_path):
     with pytest.raises(RuntimeError, match="not saved yet"):
         bpy.ops.hierneat.bake()
     assert len(bpy.data.actions) == 0
+
+
+def _follow_bake(timeout=120.0):
+    """What the bake's timer does in a window (timers never fire in background mode)."""
+    import time
+
+    from blender_hierneat.ops import baking
+
+    deadline = time.monotonic() + timeout
+    while baking.running() and time.monotonic() < deadline:
+        baking._tick()
+        time.sleep(0.05)
+    baking._tick()
+    return bpy.context.window_manager.hierneat_bake
+
+
+def test_bake_in_the_worker_returns_at_once_and_keys_what_this_process_would(controller, tmp_path):
+    """Same scene, same seed: the worker's trajectory is the in-process one (keys equal), and the
+    operator returns before the simulation is done."""
+    import time
+
+    from blender_hierneat.ops import baking
+
+    arm, scene = _scene(frames=(1, 90))
+    target = _animated_empty(scene, 1, 90)
+    _activate(arm)
+    pb = scene.hierneat.playback
+    pb.controller_path = controller
+    pb.pushes, pb.reach, pb.reach_target, pb.seed = True, True, target, 3
+    here, there = tmp_path / "here.json", tmp_path / "there.json"
+    assert bpy.ops.hierneat.bake(worker="HERE", save_trajectory=str(here)) == {"FINISHED"}
+    keys_here = _poses(arm, scene)
+    t = time.monotonic()
+    assert bpy.ops.hierneat.bake(worker="WORKER", save_trajectory=str(there)) == {"FINISHED"}
+    assert time.monotonic() - t < 1.0 and baking.running()
+    job = baking._pending.job
+    assert not bpy.ops.hierneat.bake.poll()                         # one bake at a time
+    state = _follow_bake()
+    assert state.state == "DONE", state.message
+    assert "baked 90 frames of 16 bones" in state.message and "push" in state.message
+    a, b = Trajectory.load(str(here)), Trajectory.load(str(there))
+    assert a.frame_count == b.frame_count == 90
+    assert np.allclose(a.root_translation, b.root_translation, atol=1e-9)
+    assert np.allclose(_poses(arm, scene), keys_here, atol=1e-5)
+    assert job.process.poll() is not None
+
+
+def test_cancel_a_bake_in_the_worker_keys_nothing_and_ends_it(controller):
+    import time
+
+    from blender_hierneat.ops import baking
+
+    arm, scene = _scene(frames=(1, 6000))
+    _activate(arm)
+    scene.hierneat.playback.controller_path = controller
+    assert bpy.ops.hierneat.bake(worker="WORKER") == {"FINISHED"}
+    job = baking._pending.job
+    time.sleep(0.5)
+    assert bpy.ops.hierneat.bake_cancel() == {"FINISHED"}
+    t = time.monotonic()
+    state = _follow_bake(timeout=10)
+    assert state.state == "CANCELLED" and time.monotonic() - t < 2.0
+    assert job.process.poll() is not None
+    assert arm.animation_data is None or arm.animation_data.action is None
+
+
+def test_a_failing_bake_worker_is_reported_whole(controller, tmp_path):
+    from blender_hierneat.ops import baking
+
+    arm, scene = _scene(frames=(1, 30))
+    _activate(arm)
+    scene.hierneat.playback.controller_path = controller
+    fake = tmp_path / "python_that_dies"
+    ver = "%d.%d" % __import__("sys").version_info[:2]
+    fake.write_text(f'#!/bin/sh\ncase "$*" in *version_info*) echo {ver}; exit 0;; esac\n'
+                    'echo "error: the controller went missing" >&2\nexit 2\n')
+    fake.chmod(0o755)
+    from blender_hierneat.ops import training
+
+    original = training.job_preferences
+    training.job_preferences = lambda context: (str(fake), 1)
+    try:
+        assert bpy.ops.hierneat.bake(worker="WORKER") == {"FINISHED"}
+    finally:
+        training.job_preferences = original
+    state = _follow_bake(timeout=20)
+    assert state.state == "FAILED" and "the controller went missing" in state.message
+    assert not baking.running()

@@ -173,13 +173,14 @@ class PlaybackRequest:
         return flags, task, sched
 
 
-def play(ctl: Controller, request: PlaybackRequest = PlaybackRequest(), *, workers: int = 1):
-    """Play the controller as ``request`` says; returns (Trajectory at ``request.fps``, the episode result)."""
+def play(ctl: Controller, request: PlaybackRequest = PlaybackRequest(), *, workers: int = 1, progress=None):
+    """Play the controller as ``request`` says; returns (Trajectory at ``request.fps``, the episode result).
+    ``progress``: called as ``progress(control steps done, control steps)`` every 0.5 s of simulated time."""
     flags, task, sched = request.episode(ctl)
     runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=workers)
     hz = ctl.sim.control_hz
     net = build_network(ctl.layout, ctl.modules, enabled=flags)
-    res = runner.run(net, 1, task, sched, record=True, terminate=False)
+    res = runner.run(net, 1, task, sched, record=True, terminate=False, progress=progress)
     rec = res.record
     xpos = rec["xpos"][:, 0, 1:1 + len(ctl.spec.bodies)]
     xquat = rec["xquat"][:, 0, 1:1 + len(ctl.spec.bodies)]
@@ -214,3 +215,28 @@ def resample(xpos: np.ndarray, xquat: np.ndarray, src_hz: float, fps: float):
     q = q0 * (1 - w) + q1 * w
     q /= np.linalg.norm(q, axis=2, keepdims=True)
     return pos, q
+
+
+def fall_time(ctl: Controller, result) -> Optional[float]:
+    """Seconds into the episode at the end of the first control step that met the fall rule
+    (``sim.physics.tasks.fallen``), or None. Playback runs on after a fall, so its failure code
+    stays 0; the episode records the step (``result.fall_step``)."""
+    step = getattr(result, "fall_step", None)
+    if step is None or step[0] < 0:
+        return None
+    return float((step[0] + 1) / ctl.sim.control_hz)
+
+
+def describe(ctl: Controller, traj: Trajectory, result) -> str:
+    """One line on what happened in a played episode."""
+    pushes = sum(1 for e in traj.events if e.get("type") == "push")
+    parts = [f"{traj.frame_count} frames"]
+    if pushes:
+        parts.append(f"{pushes} push(es)")
+    errs = list(result.reach_end_errors[0]) if getattr(result, "reach_end_errors", None) else []
+    if errs:
+        parts.append(f"reach error {np.median(errs) * 100:.0f} cm" +
+                     (f" (median of {len(errs)} reaches)" if len(errs) > 1 else ""))
+    fell = fall_time(ctl, result)
+    parts.append(f"fell at {fell:.1f} s" if fell is not None else "stayed up")
+    return ", ".join(parts)

@@ -110,13 +110,14 @@ class EpisodeRunner:
         return b
 
     def run(self, net, n: int, task: TaskSettings, schedule, *, record: bool = False,
-            terminate: bool = True, cancel=None) -> EpisodeResult:
+            terminate: bool = True, cancel=None, progress=None) -> EpisodeResult:
         """Run one episode of ``n`` individuals; ``net.activate(x (n, n_in)) -> (n, n_out)``.
 
         ``schedule``: one Schedule for all, or a list of n (one per individual, same length), in
         the default humanoid's numbers: the runner scales them to this rig (``self.scale``).
         ``cancel``: a threading.Event; when set, the episode stops within CANCEL_CHECK_STEPS
         control steps by raising Cancelled (a partial episode is never scored).
+        ``progress``: called as ``progress(steps done, steps)`` at the same cadence (a bake's progress bar).
         """
         import mujoco.batch
 
@@ -169,8 +170,11 @@ class EpisodeRunner:
         fall_step = np.full(n, -1, np.int64)
 
         for k in range(K):
-            if cancel is not None and k % CANCEL_CHECK_STEPS == 0 and cancel.is_set():
-                raise Cancelled()
+            if k % CANCEL_CHECK_STEPS == 0:
+                if cancel is not None and cancel.is_set():
+                    raise Cancelled()
+                if progress is not None:
+                    progress(k, K)
             reach = phases[:, k] == PHASE_REACH                                # (n,)
             pq = sens[:, s["pelvis_quat"]]
             cos_a, sin_a = heading(pq, pelvis_forward)

@@ -15,7 +15,7 @@ import sys
 import time
 from typing import IO, Iterator, Optional
 
-EVENT_TYPES = ("start", "generation", "target_check", "checkpoint", "module_done", "done", "error", "cancelled",
+EVENT_TYPES = ("start", "progress", "generation", "target_check", "checkpoint", "module_done", "done", "error", "cancelled",
                "evaluate")
 
 

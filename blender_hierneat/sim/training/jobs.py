@@ -503,6 +503,126 @@ def poll_job(job: Job) -> JobStatus:
     return st
 
 
+# ------------------------------------------------------------------ bake jobs (a controller played in a worker)
+@dataclass
+class PlayStatus:
+    state: str = RUNNING
+    progress: float = 0.0
+    message: str = ""
+    summary: dict = field(default_factory=dict)     # the worker's "done" event
+    exit_code: Optional[int] = None
+
+    @property
+    def finished(self) -> bool:
+        return self.state != RUNNING
+
+
+@dataclass
+class PlayJob:
+    """A bake's worker: it writes ``trajectory.json`` and events (progress, done) into ``folder``."""
+
+    folder: str
+    process: subprocess.Popen
+    events_path: str
+    trajectory_path: str
+    log_path: str
+    command: list
+    started: float = field(default_factory=time.monotonic)
+    offset: int = 0
+    status: PlayStatus = field(default_factory=PlayStatus)
+    cancel_time: Optional[float] = None
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+
+def play_command(interpreter: str, folder: str, controller: str, request) -> list[str]:
+    """``python -m blender_hierneat.sim play`` for a :class:`..control.playback.PlaybackRequest`
+    (its ``target_world`` written to ``folder/target.json``)."""
+    if request.push_settings is not None:
+        raise ValueError("a bake in the worker takes the standing task's pushes; custom push settings "
+                         "play in Blender's process only")
+    cmd = [interpreter, "-m", WORKER_MODULE, "play", "--controller", controller,
+           "--seconds", repr(float(request.seconds)), "--fps", repr(float(request.fps)),
+           "--seed", str(int(request.seed)), "--out", os.path.join(folder, "trajectory.json"),
+           "--events", os.path.join(folder, "events.jsonl"), "--watch-stdin"]
+    if request.modules is not None:
+        cmd += ["--modules", ",".join(request.modules)] if request.modules else ["--pd-only"]
+    if request.pushes:
+        cmd.append("--pushes")
+    if request.reach:
+        cmd.append("--reach")
+    if request.reach and request.target_world is not None:
+        import json
+
+        from ..util.jsonio import atomic_write_text
+
+        path = os.path.join(folder, "target.json")
+        atomic_write_text(path, json.dumps({"format": "hierneat-target/1",
+                                            "target_world": [list(map(float, p)) for p in request.target_world]}))
+        cmd += ["--target-file", path]
+    return cmd
+
+
+def start_play_job(folder: str, controller: str, request, interpreter: str,
+                   paths: Optional[Sequence[str]] = None) -> PlayJob:
+    """Start a bake's worker: ``controller`` (a file) played as ``request`` (a
+    :class:`..control.playback.PlaybackRequest`) in ``folder`` (created). Returns at once; follow
+    it with :func:`poll_play_job`."""
+    if not interpreter:
+        raise OSError("no Python interpreter found for the bake worker; set one in the add-on preferences")
+    check_interpreter(interpreter)
+    os.makedirs(folder, exist_ok=True)
+    cmd = play_command(interpreter, folder, controller, request)
+    log_path = os.path.join(folder, "worker.log")
+    kw: dict = {}
+    if _WINDOWS:
+        kw["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
+    with open(log_path, "ab") as log:
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, cwd=folder,
+                                env=worker_env(import_paths() if paths is None else paths), **kw)
+    job = PlayJob(folder=folder, process=proc, events_path=os.path.join(folder, "events.jsonl"),
+                  trajectory_path=os.path.join(folder, "trajectory.json"), log_path=log_path, command=cmd)
+    _JOBS.append(job)
+    return job
+
+
+def poll_play_job(job: PlayJob) -> PlayStatus:
+    """Read the bake worker's new events and check its process. DONE: the trajectory is written
+    (``summary`` has the worker's report); CANCELLED; FAILED with the worker's message. Never blocks."""
+    st = job.status
+    if st.finished:
+        return st
+    rc = job.process.poll()
+    events: list = []
+    if os.path.exists(job.events_path):
+        events, job.offset = read_events(job.events_path, job.offset)
+    for ev in events:
+        if ev.get("type") == "progress" and ev.get("steps"):
+            st.progress = min(1.0, float(ev.get("step", 0)) / float(ev["steps"]))
+        elif ev.get("type") == "done":
+            st.summary = {k: v for k, v in ev.items() if k not in ("type", "time")}
+        elif ev.get("type") == "error":
+            st.message = str(ev.get("message") or "the bake worker failed")
+    if rc is None:
+        if job.cancel_time is not None and time.monotonic() - job.cancel_time > 5.0:
+            job.process.kill()
+        return st
+    st.exit_code = rc
+    _close_stdin(job)
+    if job.cancel_time is not None and not st.summary:
+        st.state, st.message = CANCELLED, "bake cancelled"
+    elif rc == 0 and st.summary and os.path.isfile(job.trajectory_path):
+        st.state, st.progress = DONE, 1.0
+    else:
+        st.state = FAILED
+        if not st.message:
+            tail = _log_tail(job.log_path)
+            st.message = f"the bake worker exited with code {rc}" + (f": {tail}" if tail else "")
+    return st
+
+
 # ------------------------------------------------------------------ stopping
 def _close_stdin(job: Job) -> None:
     try:

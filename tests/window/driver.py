@@ -1,0 +1,336 @@
+"""Runs inside a real Blender window (see test_window.py): enables the add-on as the README says,
+installs its dependencies with the panel's button, then drives the panel's operators from a timer
+sequence and records what the user would see. Writes RESULTS (JSON) and screenshots to OUT.
+
+Environment: HIERNEAT_WINDOW_OUT (folder), HIERNEAT_WINDOW_SETTINGS (a tiny --settings JSON),
+HIERNEAT_WINDOW_BAKE_FRAMES (frames to bake, default 1000).
+"""
+
+import json
+import os
+import subprocess
+import time
+import traceback
+
+import bpy
+
+OUT = os.environ["HIERNEAT_WINDOW_OUT"]
+SETTINGS = os.environ["HIERNEAT_WINDOW_SETTINGS"]
+BAKE_FRAMES = int(os.environ.get("HIERNEAT_WINDOW_BAKE_FRAMES", "1000"))
+R = {"steps": [], "gaps": {}, "progress": [], "pids": [], "errors": []}
+_phase = ["start"]
+_last = [time.monotonic()]
+_draws = [0]
+R["big_gaps"] = []
+R["slowest"] = {}
+
+
+def untimed(fn, *args, **kw):
+    """Run a driver action that blocks (a screenshot, xdotool) without charging it to the add-on."""
+    try:
+        return fn(*args, **kw)
+    finally:
+        _last[0] = time.monotonic()
+
+
+def timed(name, fn):
+    """``fn`` wrapped to record its slowest call (seconds) under ``name``."""
+    def wrapper(*args, **kw):
+        t = time.monotonic()
+        try:
+            return fn(*args, **kw)
+        finally:
+            d = time.monotonic() - t
+            if d > R["slowest"].get(name, 0.0):
+                R["slowest"][name] = round(d, 4)
+    return wrapper
+
+
+def gap_meter():
+    """Called as often as the event loop allows (every 5 ms when idle): the largest gap per phase is
+    how long the UI was blocked."""
+    now = time.monotonic()
+    gap = now - _last[0]
+    _last[0] = now
+    key = _phase[0]
+    R["gaps"][key] = max(R["gaps"].get(key, 0.0), gap)
+    if gap > 0.1:
+        R["big_gaps"].append((round(now - T0, 2), key, round(gap, 3)))
+    return 0.005
+
+
+def phase(name):
+    _phase[0] = name
+    _last[0] = time.monotonic()
+    R["steps"].append((round(time.monotonic() - T0, 2), name))
+
+
+def window():
+    return bpy.context.window_manager.windows[0]
+
+
+def area_of(kind):
+    return next(a for a in window().screen.areas if a.type == kind)
+
+
+def region_of(area, kind):
+    return next(r for r in area.regions if r.type == kind)
+
+
+def override(kind="VIEW_3D", region="WINDOW"):
+    win = window()
+    area = area_of(kind)
+    return bpy.context.temp_override(window=win, screen=win.screen, area=area, region=region_of(area, region))
+
+
+def screenshot(name):
+    untimed(_screenshot, name)
+
+
+def _screenshot(name):
+    with override():
+        bpy.ops.screen.screenshot(filepath=os.path.join(OUT, name))
+    R.setdefault("screenshots", []).append(name)
+
+
+def info_log():
+    return untimed(_info_log)
+
+
+def _info_log():
+    """The Info editor's reports, as text (select all, copy)."""
+    with override("INFO"):
+        bpy.ops.info.select_all(action="SELECT")
+        bpy.ops.info.report_copy()
+        bpy.ops.info.select_all(action="DESELECT")
+    return bpy.context.window_manager.clipboard
+
+
+def xdotool(*args):
+    untimed(subprocess.run, ["xdotool", *map(str, args)], check=True, timeout=10)
+
+
+def job_state():
+    return bpy.context.window_manager.hierneat_job
+
+
+def alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:                                   # a zombie nobody reaped yet counts as gone
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def wait(cond, timeout, what):
+    t = time.monotonic()
+    while not cond():
+        if time.monotonic() - t > timeout:
+            raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+        yield
+
+
+def sample_progress():
+    s = job_state()
+    R["progress"].append((round(time.monotonic() - T0, 2), s.state, s.module, s.generation, s.generations,
+                          round(s.progress, 4), s.cancelling))
+
+
+def script():
+    # 1. the add-on as the README says: in scripts/addons (the test copied it), enabled in Preferences
+    phase("enable")
+    R["enable"] = sorted(bpy.ops.preferences.addon_enable(module="blender_hierneat"))
+    from blender_hierneat.ops import deps
+
+    R["missing_before"] = sorted(deps.missing_modules())
+    area_of("VIEW_3D").spaces.active.show_region_ui = True
+    area_of("PROPERTIES").type = "INFO"          # the Info log, on screen and readable
+    yield
+    # the sidebar's HierNEAT tab, as a user gets there: Ctrl+wheel over the sidebar (Item, Tool, View, HierNEAT)
+    win, ui = window(), region_of(area_of("VIEW_3D"), "UI")
+    R["sidebar_width"] = ui.width
+    xdotool("mousemove", ui.x + ui.width // 2, win.height - (ui.y + ui.height // 2))
+    for _ in range(3):
+        xdotool("keydown", "ctrl", "click", "5", "keyup", "ctrl")
+    xdotool("mousemove", 200, 600)                 # off the sidebar: no tooltip in the screenshots
+    for _ in range(10):
+        yield
+    screenshot("1_dependencies_missing.png")
+
+    # 2. Install Dependencies (pip --target into the Module Folder, in the background)
+    phase("install")
+    t = time.monotonic()
+    R["install"] = sorted(bpy.ops.hierneat.install_dependencies())
+    yield from wait(lambda: hasattr(bpy.types.Scene, "hierneat"), 600, "the add-on to register after the install")
+    R["install_seconds"] = round(time.monotonic() - t, 1)
+    R["missing_after"] = sorted(deps.missing_modules())
+    from blender_hierneat.ops import panel
+
+    drawn = panel.draw_training
+
+    def counting(layout, context):
+        _draws[0] += 1
+        drawn(layout, context)
+
+    panel.draw_training = timed("draw_training", counting)
+    panel.draw_rig = timed("draw_rig", panel.draw_rig)
+    panel.draw_playback = timed("draw_playback", panel.draw_playback)
+    from blender_hierneat.ops import training as training_mod
+
+    training_mod.check_active_job = timed("check_active_job", training_mod.check_active_job)
+    deps.report = timed("report", deps.report)
+    training_mod.deps.report = deps.report
+    for _ in range(5):
+        yield
+
+    # 3. a character and a short training run: posing then standing, 3 generations each
+    phase("setup")
+    cube = bpy.data.objects.get("Cube")
+    if cube is not None:
+        bpy.data.objects.remove(cube)
+    with override():
+        R["add_humanoid"] = sorted(bpy.ops.hierneat.add_humanoid())
+        bpy.ops.view3d.view_selected()
+    # scroll the sidebar down to the Training section, as a user would (mouse wheel over it)
+    win, ui = window(), region_of(area_of("VIEW_3D"), "UI")
+    xdotool("mousemove", ui.x + ui.width // 2, win.height - (ui.y + ui.height // 2))
+    for _ in range(12):
+        xdotool("click", "5")
+    xdotool("mousemove", 200, 600)
+    tr = bpy.context.scene.hierneat.training
+    tr.train_reaching = False
+    tr.population, tr.generations = 12, 3
+    phase("train")
+    t = time.monotonic()
+    with override():
+        R["train"] = sorted(bpy.ops.hierneat.train(settings_path=SETTINGS, workers=1))
+    R["train_returned_s"] = round(time.monotonic() - t, 3)
+    from blender_hierneat.ops import training
+
+    job = training.active_job()
+    R["pids"].append(job.pid)
+    shot = False
+    while job_state().state == "RUNNING":
+        sample_progress()
+        if not shot and job_state().module == "standing" and job_state().generation >= 1:
+            screenshot("2_training.png")
+            shot = True
+        yield
+    sample_progress()
+    R["train_state"], R["train_message"] = job_state().state, job_state().message
+    R["draws_during_training"] = _draws[0]
+    for _ in range(10):
+        yield
+    screenshot("3_trained.png")
+
+    # 4. cancel: a long posing run, cancelled after its first generation; resume; cancel again
+    phase("cancel")
+    tr.train_standing = False
+    tr.generations = 200
+    with override():
+        bpy.ops.hierneat.train(settings_path=SETTINGS, workers=1)
+    job = training.active_job()
+    R["pids"].append(job.pid)
+    yield from wait(lambda: job_state().generation >= 1, 120, "a first generation")
+    with override():
+        bpy.ops.hierneat.train_cancel()
+    t = time.monotonic()
+    seen_cancelling = []
+    while alive(job.pid):
+        seen_cancelling.append(job_state().cancelling)
+        if len(seen_cancelling) == 3:
+            screenshot("4_cancelling.png")
+        if time.monotonic() - t > 30:
+            break
+        yield
+    R["cancel_seconds"] = round(time.monotonic() - t, 2)
+    R["cancelling_shown"] = bool(seen_cancelling) and all(seen_cancelling)
+    yield from wait(lambda: job_state().state != "RUNNING", 10, "the panel to see the cancel")
+    R["cancel_state"] = job_state().state
+    phase("resume")
+    folder = job.folder
+    with override():
+        R["resume"] = sorted(bpy.ops.hierneat.train(resume=folder))
+    job = training.active_job()
+    R["pids"].append(job.pid)
+    yield from wait(lambda: job_state().generation >= 2, 120, "a generation after the resume")
+    with override():
+        bpy.ops.hierneat.train_cancel()
+    yield from wait(lambda: job_state().state != "RUNNING", 60, "the resumed job to stop")
+
+    # 5. a failing job (an unknown setting): the error reaches the Info log and the panel whole
+    phase("fail")
+    fake = os.path.join(OUT, "python_that_dies")       # passes the version check, then dies at import
+    with open(fake, "w") as fh:
+        fh.write('#!/bin/sh\ncase "$*" in *version_info*) echo 3.11; exit 0;; esac\n'
+                 'echo "ImportError: libmujoco.so: cannot open shared object file" >&2\nexit 3\n')
+    os.chmod(fake, 0o755)
+    with override():
+        bpy.ops.hierneat.train(settings_path=SETTINGS, workers=1, interpreter=fake)
+    R["pids"].append(training.active_job().pid)
+    yield from wait(lambda: job_state().state != "RUNNING", 120, "the failing job")
+    R["fail_state"], R["fail_message"] = job_state().state, job_state().message
+    for _ in range(10):
+        yield
+    screenshot("5_failed.png")
+
+    # 6. bake the trained two-module controller over BAKE_FRAMES frames
+    phase("bake")
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, BAKE_FRAMES
+    pb = scene.hierneat.playback
+    R["playback_controller"] = pb.controller_path
+    pb.pushes = True
+    t = time.monotonic()
+    with override():
+        R["bake"] = sorted(bpy.ops.hierneat.bake())
+    R["bake_returned_s"] = round(time.monotonic() - t, 3)
+    bake_state = getattr(bpy.context.window_manager, "hierneat_bake", None)
+    if bake_state is not None:
+        while bake_state.state == "RUNNING":
+            yield
+        R["bake_state"], R["bake_message"] = bake_state.state, bake_state.message
+    R["bake_seconds"] = round(time.monotonic() - t, 2)
+    arm = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+    ad = arm.animation_data
+    R["baked_action"] = ad.action.name if ad and ad.action else None
+    for _ in range(10):
+        yield
+    screenshot("6_baked.png")
+    phase("end")
+    R["info_log"] = info_log()
+
+
+def main():
+    global T0
+    T0 = time.monotonic()
+    steps = script()
+
+    def tick():
+        try:
+            next(steps)
+            return 0.05
+        except StopIteration:
+            pass
+        except Exception:
+            R["errors"].append(traceback.format_exc())
+        finish()
+        return None
+
+    bpy.app.timers.register(gap_meter, first_interval=0.5)
+    bpy.app.timers.register(tick, first_interval=1.0)
+
+
+def finish():
+    R["total_seconds"] = round(time.monotonic() - T0, 1)
+    with open(os.path.join(OUT, "results.json"), "w") as fh:
+        json.dump(R, fh, indent=1)
+    with bpy.context.temp_override(window=window()):
+        bpy.ops.wm.quit_blender()
+
+
+main()

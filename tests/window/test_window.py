@@ -1,0 +1,128 @@
+"""Real-window tests: Debian's Blender 3.4.1 under Xvfb with software GL, the add-on installed the way
+the README says (the folder copied into scripts/addons, enabled, Install Dependencies clicked), the
+panel's operators driven from a timer sequence (driver.py). One Blender session (a few minutes):
+
+- the dependencies install from the add-on and the add-on registers without a restart;
+- Start Training returns at once, the real timer advances the panel's progress;
+- reports of every outcome (started, finished, cancelling, cancelled, resumed, failed) reach the Info log;
+- the event loop's largest gap while training and while baking is at most 0.1 s;
+- Cancel ends the worker within 2 s, "cancelling" shows until it is gone;
+- quitting leaves no process.
+
+Screenshots land in artefacts/window/ (look at them). Skipped only without blender, xvfb-run or xdotool
+(scripts/test.sh installs all three).
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.join(ROOT, "tests", "ops"))
+from ops_helpers import process_gone, tiny_settings_file  # noqa: E402
+
+BLENDER = os.environ.get("HIERNEAT_BLENDER") or shutil.which("blender")
+ARTEFACTS = os.environ.get("HIERNEAT_ARTEFACTS", os.path.join(ROOT, "artefacts", "window"))
+MISSING = [n for n, p in (("blender", BLENDER), ("xvfb-run", shutil.which("xvfb-run")),
+                          ("xdotool", shutil.which("xdotool"))) if not p]
+pytestmark = pytest.mark.skipif(bool(MISSING), reason=f"no {', '.join(MISSING)} (scripts/test.sh installs them)")
+MAX_GAP_S = 0.1
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("window")
+    scripts = tmp / "scripts"
+    # README: copy the blender_hierneat folder into Blender's scripts/addons
+    shutil.copytree(os.path.join(ROOT, "blender_hierneat"), scripts / "addons" / "blender_hierneat",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    out = ARTEFACTS
+    shutil.rmtree(out, ignore_errors=True)
+    os.makedirs(out)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "HIERNEAT_PYTHONPATH", "PYTHONHOME")}
+    env.update(BLENDER_USER_SCRIPTS=str(scripts), BLENDER_USER_CONFIG=str(tmp / "config"),
+               LIBGL_ALWAYS_SOFTWARE="1", HIERNEAT_WINDOW_OUT=out,
+               HIERNEAT_WINDOW_SETTINGS=tiny_settings_file(tmp), PIP_DISABLE_PIP_VERSION_CHECK="1")
+    blend = tmp / "scene.blend"         # a file on the command line: no splash screen over the window
+    subprocess.run([BLENDER, "-b", "--factory-startup", "--python-expr",
+                    f"import bpy; bpy.ops.wm.save_as_mainfile(filepath={str(blend)!r})"],
+                   check=True, capture_output=True, timeout=120, env=env)
+    t = time.monotonic()
+    run = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1280x800x24", BLENDER, "--factory-startup",
+                          str(blend), "--window-geometry", "0", "0", "1280", "800",
+                          "--python", os.path.join(os.path.dirname(__file__), "driver.py")],
+                         capture_output=True, text=True, timeout=1200, env=env, cwd=str(tmp))
+    with open(os.path.join(out, "blender_output.txt"), "w") as fh:
+        fh.write(run.stdout + "\n--- stderr ---\n" + run.stderr)
+    path = os.path.join(out, "results.json")
+    assert os.path.isfile(path), run.stdout[-3000:] + run.stderr[-3000:]
+    with open(path) as fh:
+        r = json.load(fh)
+    r["returncode"], r["wall_seconds"] = run.returncode, round(time.monotonic() - t, 1)
+    print(f"\nwindow session: {r['wall_seconds']} s, largest event-loop gaps (s): "
+          + ", ".join(f"{k} {v:.3f}" for k, v in r["gaps"].items()) + f"; slowest calls: {r['slowest']}")
+    return r
+
+
+def test_the_session_ran_and_blender_quit_cleanly(session):
+    assert session["errors"] == [], session["errors"][0]
+    assert session["returncode"] == 0
+
+
+def test_dependencies_install_from_the_addon_and_it_registers(session):
+    assert session["enable"] == ["FINISHED"]
+    assert session["missing_before"] == ["mujoco", "neat", "numpy"]       # Debian's Blender has none of them
+    assert session["install"] == ["FINISHED"] and session["missing_after"] == []
+    assert session["add_humanoid"] == ["FINISHED"]
+
+
+def test_start_returns_at_once_and_the_real_timer_advances_the_progress(session):
+    assert session["train"] == ["FINISHED"] and session["train_returned_s"] < 0.5
+    assert session["train_state"] == "DONE", session["train_message"]
+    running = [p for p in session["progress"] if p[1] == "RUNNING"]
+    seen = {(p[2], p[3]) for p in running}
+    assert {("posing", 1), ("standing", 1)} <= seen, seen
+    fractions = [p[5] for p in session["progress"] if p[2] is not None]
+    assert fractions == sorted(fractions) and any(0 < f < 1 for f in fractions) and fractions[-1] == 1.0
+    assert session["draws_during_training"] > 0             # the HierNEAT tab was on screen and drawn
+
+
+def test_every_outcome_reaches_the_info_log(session):
+    log = session["info_log"]
+    for text in ("training started: posing, standing", "training finished: posing, standing",
+                 "cancelling training", "training cancelled", "training resumed", "training failed:"):
+        assert text in log, (text, log)
+    assert "libmujoco.so" in log and "libmujoco.so" in session["fail_message"]
+
+
+def test_the_event_loop_never_blocks_for_more_than_a_tenth_of_a_second(session):
+    gaps = session["gaps"]
+    assert gaps["train"] <= MAX_GAP_S, gaps
+    assert gaps["bake"] <= MAX_GAP_S, gaps
+
+
+def test_cancel_ends_the_worker_within_2_s_and_cancelling_shows_until_then(session):
+    assert session["cancel_seconds"] <= 2.0, session["cancel_seconds"]
+    assert session["cancelling_shown"] and session["cancel_state"] == "CANCELLED"
+    assert session["resume"] == ["FINISHED"]
+
+
+def test_bake_keys_the_armature(session):
+    assert session["bake"] == ["FINISHED"] and session["baked_action"], session.get("bake_message")
+    assert session["bake_returned_s"] < 0.5
+
+
+def test_quitting_leaves_no_process(session):
+    assert session["pids"] and all(process_gone(pid) for pid in session["pids"]), session["pids"]
+
+
+def test_screenshots_were_written(session):
+    for name in ("1_dependencies_missing.png", "2_training.png", "4_cancelling.png", "5_failed.png",
+                 "6_baked.png"):
+        path = os.path.join(ARTEFACTS, name)
+        assert os.path.getsize(path) > 10_000, name

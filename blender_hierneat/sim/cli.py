@@ -196,6 +196,7 @@ def cmd_train(args) -> int:
         print(f"resuming from {args.resume}", file=sys.stderr)
     else:
         trainer = Trainer(spec, settings, workers=args.workers, checkpoint_dir=args.resume)
+    out_folder_existed = os.path.isdir(os.path.dirname(os.path.abspath(args.out)))
     events = EventLog(args.events, progress=None if not args.quiet else False)
     trainer.events = events
     evaluator = None
@@ -220,24 +221,40 @@ def cmd_train(args) -> int:
             trainer.save_checkpoint()
             partial = trainer.controller(partial=True)
             if partial.modules:
-                partial.save(args.out)
+                _save_controller(partial, args.out, args.resume, out_folder_existed)
                 events.emit("cancelled", controller=args.out, modules=partial.module_names())
                 print(f"\ncancelled: wrote the best controller so far to {args.out}", file=sys.stderr)
             else:
                 events.emit("cancelled", controller=None, modules=[])
                 print("\ncancelled before any generation finished: no controller written", file=sys.stderr)
             return 130
-        ctl.save(args.out)
+        _save_controller(ctl, args.out, args.resume, out_folder_existed)
         events.emit("done", controller=args.out, modules=ctl.module_names())
         print(f"\nwrote {args.out} (modules: {', '.join(ctl.module_names())})", file=sys.stderr)
         return 0
-    except Exception as exc:  # the event stream must say why a job died
-        events.emit("error", message=f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # the event stream must say why a job died (if it can still be written)
+        try:
+            events.emit("error", message=str(exc) if isinstance(exc, (OSError, ValueError))
+                        else f"{type(exc).__name__}: {exc}")
+        except OSError:
+            pass
         raise
     finally:
         if evaluator is not None:
             evaluator.close()
         events.close()
+
+
+def _save_controller(ctl, path: str, checkpoint_dir, folder_existed: bool) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    if folder_existed and not os.path.isdir(folder):
+        raise OSError(f"the folder {folder} was deleted while training: the controller is not written")
+    try:
+        ctl.save(path)
+    except OSError as exc:
+        kept = f"; the checkpoint in {checkpoint_dir} is kept: run the same command again to finish" \
+            if checkpoint_dir else ""
+        raise OSError(f"cannot write controller {path}: {exc.strerror or exc}{kept}") from None
 
 
 def cmd_evaluate(args) -> int:

@@ -36,9 +36,12 @@ class EventLog:
         ev = {"type": type_, "time": round(time.time(), 3), "elapsed": round(time.monotonic() - self.t0, 3), **fields}
         line = json.dumps(ev, allow_nan=False, default=float)
         if self.fh:
-            self.fh.write(line + "\n")
-            self.fh.flush()
-            os.fsync(self.fh.fileno())
+            try:
+                self.fh.write(line + "\n")
+                self.fh.flush()
+                os.fsync(self.fh.fileno())
+            except OSError as exc:
+                raise OSError(f"cannot write job events to {self.path}: {exc.strerror or exc}") from None
         self._show(ev)
         return ev
 
@@ -58,9 +61,6 @@ class EventLog:
             self.stream.flush()
         if ev["type"] == "module_done" and "target_met" in ev:
             self.stream.write(target_line(ev) + "\n")
-            self.stream.flush()
-        if ev["type"] == "error":
-            self.stream.write(f"error: {ev.get('message')}\n")
             self.stream.flush()
 
     def close(self) -> None:

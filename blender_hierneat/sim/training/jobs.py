@@ -157,6 +157,7 @@ class Job:
     status: JobStatus = field(default_factory=JobStatus)
     cancel_time: Optional[float] = None
     stage_seconds: dict = field(default_factory=dict)   # stage -> [seconds per generation]
+    folder_gone: bool = False       # the job folder was deleted while the worker ran
 
     @property
     def pid(self) -> int:
@@ -473,12 +474,17 @@ def poll_job(job: Job) -> JobStatus:
         _apply_event(job, ev)
     st.events = events
     st.elapsed = time.monotonic() - job.started
+    if not os.path.isdir(job.folder) and not job.folder_gone:
+        job.folder_gone = True       # deleted under the worker: stop it (it cannot write anything any more)
+        cancel_job(job)
     if rc is None and job.cancel_time is not None and time.monotonic() - job.cancel_time > CANCEL_GRACE_SECONDS:
         job.process.kill()           # it did not stop in time
     if rc is not None:
         st.exit_code = rc
         _close_stdin(job)
         kinds = {e.get("type") for e in events}
+        if job.folder_gone:
+            st.message = f"the job folder {job.folder} was deleted while training: the worker stopped"
         if st.message or "error" in kinds:
             st.state = FAILED
         elif rc == 0 and os.path.isfile(job.controller_path):

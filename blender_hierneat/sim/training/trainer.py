@@ -94,6 +94,10 @@ class Trainer:
         self.runner = EpisodeRunner(self.cm, self.layout, nthread=workers)
         self.events = events or EventLog(progress=False)
         self.checkpoint_dir = checkpoint_dir
+        # folders that exist now must still exist at each checkpoint: one deleted under a running
+        # job (its job folder removed) stops the training instead of being silently re-created
+        self._watched_dirs = [d for d in ((checkpoint_dir, os.path.dirname(os.path.abspath(checkpoint_dir)))
+                                          if checkpoint_dir else ()) if os.path.isdir(d)]
         # None: evaluate here (lock-stepped Batch on `workers` threads). Otherwise an object
         # with evaluate(frozen_modules, genomes, task, seeds) -> fitness per genome, which must
         # give the same values as local_fitness (e.g. the Ray backend).
@@ -267,7 +271,17 @@ class Trainer:
         if not self.checkpoint_dir:
             return None
         path = os.path.join(self.checkpoint_dir, "checkpoint.json")
-        atomic_write_text(path, json.dumps(self.checkpoint_dict(), allow_nan=False) + "\n")
+        text = json.dumps(self.checkpoint_dict(), allow_nan=False) + "\n"
+        gone = [d for d in self._watched_dirs if not os.path.isdir(d)]     # checked just before writing
+        if gone:
+            raise OSError(f"the folder {gone[-1]} was deleted while training: stopped, nothing more is written")
+        try:
+            atomic_write_text(path, text)
+        except OSError as exc:
+            kept = "the previous checkpoint is kept" if os.path.isfile(path) else "no checkpoint was written"
+            raise OSError(f"cannot write checkpoint {path}: {exc.strerror or exc} ({kept})") from None
+        if self.checkpoint_dir not in self._watched_dirs:
+            self._watched_dirs.append(self.checkpoint_dir)
         self.events.emit("checkpoint", path=path, module=self.settings.stages()[min(self.stage_index,
                          len(self.settings.stages()) - 1)][0])
         return path

@@ -103,6 +103,22 @@ def test_cluster_is_on_loopback(ev):
     assert ev.num_workers == 2 and all(ev.worker_pids())
 
 
+def test_private_cluster_has_usage_stats_off(ev):
+    """The cluster the trainer starts reports nothing: its own processes run with usage stats off,
+    and the cluster metadata holds only what Ray keeps for version checks."""
+    from ray._common.usage import usage_lib
+
+    node = ray._private.worker._global_node
+    pids = [p.process.pid for procs in node.all_processes.values() for p in procs]
+    assert pids
+    for pid in pids:
+        with open(f"/proc/{pid}/environ", "rb") as fh:
+            env = dict(x.split(b"=", 1) for x in fh.read().split(b"\0") if b"=" in x)
+        assert env.get(b"RAY_USAGE_STATS_ENABLED") == b"0", pid
+    meta = usage_lib.get_cluster_metadata(ray._private.worker.global_worker.gcs_client)
+    assert meta and not {"git_commit", "os", "session_start_timestamp_ms"} & set(meta), meta
+
+
 def test_chunks_spread_over_all_actors(local_run, ev):
     _, calls = local_run
     frozen, genomes, task, seeds, want = calls[0]

@@ -241,6 +241,9 @@ def cmd_train(args) -> int:
         raise
     finally:
         if evaluator is not None:
+            if evaluator.retries:
+                print(f"ray backend: {evaluator.retries} chunk(s) re-run on another worker after a worker was lost",
+                      file=sys.stderr)
             evaluator.close()
         events.close()
 

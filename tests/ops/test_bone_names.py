@@ -28,6 +28,16 @@ from blender_hierneat.sim.rig.armature import guess_roles
     ("CC_Base_L_Foot", "foot", "L"), ("CC_Base_R_Hand", "hand", "R"),
     ("foot.L", "foot", "L"), ("Foot_R", "foot", "R"), ("LeftFoot", "foot", "L"), ("HandRight", "hand", "R"),
     ("Left_Knee", "shin", "L"), ("chest", "spine", None), ("head", "head", None), ("tail", "other", None),
+    # VRM (VRoid), MMD's standard Japanese names
+    ("J_Bip_C_Hips", "pelvis", None), ("J_Bip_L_UpperLeg", "thigh", "L"), ("J_Bip_R_LowerArm", "forearm", "R"),
+    ("J_Bip_L_Foot", "foot", "L"), ("下半身", "pelvis", None), ("上半身2", "spine", None), ("頭", "head", None),
+    ("左ひざ", "shin", "L"), ("左足首", "foot", "L"), ("右腕", "upper_arm", "R"), ("右ひじ", "forearm", "R"),
+    ("右手首", "hand", "R"), ("左つま先", "end", "L"), ("右人指１", "finger", "R"),
+    # helper bones: no role of their own, merged into their parent body
+    ("DEF-pelvis.L", "helper", "L"), ("DEF-breast.R", "helper", "R"), ("ORG-heel.02.L", "helper", "L"),
+    ("ik_foot_l", "helper", "L"), ("calf_correctiveRoot_l", "helper", "L"), ("CC_Base_L_ElbowShareBone", "helper", "L"),
+    ("J_Sec_L_Bust1", "helper", None), ("DEF-jaw", "helper", None), ("DEF-ear.L", "helper", "L"),
+    ("左足ＩＫ", "helper", "L"), ("センター", "helper", None),
 ])
 def test_classify_common_naming_schemes(name, part, side):
     c = classify_bone(name)
@@ -91,3 +101,17 @@ def test_guess_roles_fallbacks():
     assert roles["right_toes"] is None          # nothing to guess: the caller decides
     assert roles["right_hand"] == "forearm.R"   # no hand: the forearm
     assert roles["right_shoulder"] is None
+
+
+def test_twist_and_segment_bones():
+    from blender_hierneat.sim.rig.bone_names import is_twist_bone, segment_base
+
+    for name in ("upperarm_twist_01_l", "CC_Base_L_ForearmTwist01", "forearm_roll.L", "左腕捩", "Bip01 L UpperArmTwist"):
+        assert is_twist_bone(name), name
+    for name in ("mixamorig:LeftForeArm", "DEF-forearm.L.001", "CC_Base_L_Forearm", "controller"):
+        assert not is_twist_bone(name), name
+    names = {"DEF-thigh.L", "DEF-thigh.L.001", "DEF-spine", "DEF-spine.001"}
+    assert segment_base("DEF-thigh.L.001", names) == "DEF-thigh.L"
+    assert segment_base("DEF-thigh.L.002", names) == "DEF-thigh.L"
+    assert segment_base("DEF-spine.001", names) == "DEF-spine"       # the reader also checks the part matches
+    assert segment_base("DEF-shin.L.001", names) is None and segment_base("spine_01", names) is None

@@ -132,15 +132,16 @@ class HIERNEAT_OT_export_mjcf(bpy.types.Operator, ExportHelper):
             spec, warnings = extract_rigspec(context, find_armature(context),
                                              import_options(context.scene.hierneat.rig))
             _warn(self, warnings)
-            if path.lower().endswith(".json"):
+            xml = None if path.lower().endswith(".json") else build_mjcf_text(spec)
+            from ..sim.physics.report import export_report
+
+            report = export_report(spec, warnings)     # compiles and simulates: fails before anything is written
+            if xml is None:
                 spec.save(path)
                 what = "RigSpec"
             else:
-                atomic_write_text(path, build_mjcf_text(spec))
+                atomic_write_text(path, xml)
                 what = "MJCF"
-            from ..sim.physics.report import export_report
-
-            report = export_report(spec, warnings)
             report_panel.store_report(context, report)
             self.report({"INFO"}, f"wrote {what} {path}: {report.headline()}; PD alone: {report.pd_line()}")
             return {"FINISHED"}

@@ -114,10 +114,11 @@ def cmd_demo(args) -> int:
         ctl_path = os.path.join(out, f"controller_{label}.json")
         t0 = __import__("time").monotonic()
         events = EventLog(events_path, progress=None)
-        ctl = Trainer(spec, settings, workers=args.workers, events=events).run()
-        ctl.save(ctl_path)
-        events.emit("done", controller=ctl_path, modules=ctl.module_names())
+        outcome, ctl = Trainer(spec, settings, workers=args.workers, events=events).run_job(ctl_path)
         events.close()
+        if outcome != "done":
+            print(f"\n[3] {label} training cancelled", file=sys.stderr)
+            return 130
         paths[label] = (ctl_path, events_path)
         print(f"\n[3] trained {label} ({', '.join(ctl.module_names())}) in "
               f"{__import__('time').monotonic() - t0:.0f} s: {ctl_path}")
@@ -179,7 +180,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def cmd_train(args) -> int:
-    from .training.trainer import Cancelled, Trainer, install_stop_handlers
+    from .training.trainer import Trainer, install_stop_handlers
     from .training.events import EventLog
     from .training.jobs import train_request
 
@@ -201,44 +202,33 @@ def cmd_train(args) -> int:
     trainer.events = events
     evaluator = None
     try:
-        if args.backend == "ray":  # Ray is imported only here, never by the rest of the package
-            from .training.ray_backend import RayBackendError, RayEvaluator
-
-            try:
-                evaluator = RayEvaluator(trainer.spec, trainer.sim, trainer.layout, address=args.address,
-                                         num_workers=args.workers or None, chunk_size=args.chunk_size)
-            except RayBackendError as exc:
-                events.emit("error", message=str(exc))
-                print(f"error: {exc}", file=sys.stderr)
-                return 2
-            evaluator.cancel = trainer.cancel_requested
-            trainer.evaluator = evaluator
-            print(f"ray backend: {evaluator.num_workers} workers", file=sys.stderr)
-        install_stop_handlers(trainer, watch_stdin=args.watch_stdin)
         try:
-            ctl = trainer.run()
-        except Cancelled:
-            trainer.save_checkpoint()
-            partial = trainer.controller(partial=True)
-            if partial.modules:
-                _save_controller(partial, args.out, args.resume, out_folder_existed)
-                events.emit("cancelled", controller=args.out, modules=partial.module_names())
-                print(f"\ncancelled: wrote the best controller so far to {args.out}", file=sys.stderr)
-            else:
-                events.emit("cancelled", controller=None, modules=[])
-                print("\ncancelled before any generation finished: no controller written", file=sys.stderr)
+            if args.backend == "ray":  # Ray is imported only here, never by the rest of the package
+                from .training.ray_backend import RayBackendError, RayEvaluator
+
+                try:
+                    evaluator = RayEvaluator(trainer.spec, trainer.sim, trainer.layout, address=args.address,
+                                             num_workers=args.workers or None, chunk_size=args.chunk_size)
+                except RayBackendError as exc:
+                    trainer.reporter.job_failed(str(exc))
+                    print(f"error: {exc}", file=sys.stderr)
+                    return 2
+                evaluator.cancel = trainer.cancel_requested
+                trainer.evaluator = evaluator
+                print(f"ray backend: {evaluator.num_workers} workers", file=sys.stderr)
+            install_stop_handlers(trainer, watch_stdin=args.watch_stdin)
+        except Exception as exc:  # the event stream must say why a job died
+            trainer.reporter.job_failed(exc)
+            raise
+        # the trainer's reporter writes every event, done/cancelled/error included
+        outcome, ctl = trainer.run_job(args.out, save=lambda c: _save_controller(c, args.out, args.resume,
+                                                                                  out_folder_existed))
+        if outcome == "cancelled":
+            print(f"\ncancelled: wrote the best controller so far to {args.out}" if ctl is not None else
+                  "\ncancelled before any generation finished: no controller written", file=sys.stderr)
             return 130
-        _save_controller(ctl, args.out, args.resume, out_folder_existed)
-        events.emit("done", controller=args.out, modules=ctl.module_names())
         print(f"\nwrote {args.out} (modules: {', '.join(ctl.module_names())})", file=sys.stderr)
         return 0
-    except Exception as exc:  # the event stream must say why a job died (if it can still be written)
-        try:
-            events.emit("error", message=str(exc) if isinstance(exc, (OSError, ValueError))
-                        else f"{type(exc).__name__}: {exc}")
-        except OSError:
-            pass
-        raise
     finally:
         if evaluator is not None:
             if evaluator.retries:

@@ -15,6 +15,8 @@ import sys
 import time
 from typing import IO, Iterator, Optional
 
+from neat.reporting import BaseReporter
+
 EVENT_TYPES = ("start", "progress", "generation", "target_check", "checkpoint", "module_done", "done", "error", "cancelled",
                "evaluate")
 
@@ -67,6 +69,56 @@ class EventLog:
         if self.fh:
             self.fh.close()
             self.fh = None
+
+
+class JobReporter(BaseReporter):
+    """The one owner of a training job's events, from start to done (neat-python's reporter pattern).
+
+    The Trainer attaches it to each module's evolution loop (``Evolution.add_reporter``), where
+    neat's ``start_generation`` hook starts the generation's clock, and reports through the hooks
+    below; ``Trainer.run_job`` ends the stream with done, cancelled or error. Nothing else writes
+    job events: the CLI only prints."""
+
+    def __init__(self, log: EventLog):
+        self.log = log
+        self._generation_t0: Optional[float] = None
+
+    # neat's hook: called by the evolution loop before a generation is evaluated
+    def start_generation(self, generation: int) -> None:
+        self._generation_t0 = time.monotonic()
+
+    def job_started(self, **fields) -> None:
+        self.log.emit("start", **fields)
+
+    def generation_done(self, row: dict, **fields) -> None:
+        """``row``: the module's history row (module, generation, best, mean, species, ...)."""
+        t0 = self._generation_t0
+        self.log.emit("generation", **fields, seconds=round(time.monotonic() - t0, 3) if t0 else 0.0, **row)
+
+    def target_checked(self, module: str, generation: int, check: dict) -> None:
+        self.log.emit("target_check", module=module, generation=generation, **check)
+
+    def checkpoint_written(self, path: str, module: str) -> None:
+        self.log.emit("checkpoint", path=path, module=module)
+
+    def module_done(self, **fields) -> None:
+        self.log.emit("module_done", **fields)
+
+    def job_done(self, controller: str, modules: list) -> None:
+        self.log.emit("done", controller=controller, modules=modules)
+
+    def job_cancelled(self, controller: Optional[str], modules: list) -> None:
+        self.log.emit("cancelled", controller=controller, modules=modules)
+
+    def job_failed(self, error) -> None:
+        """An ``error`` event for a message or an exception (an OSError or ValueError is the user's
+        one line; any other exception is named), if the stream can still be written."""
+        if isinstance(error, BaseException):
+            error = str(error) if isinstance(error, (OSError, ValueError)) else f"{type(error).__name__}: {error}"
+        try:
+            self.log.emit("error", message=error)
+        except OSError:
+            pass
 
 
 def target_line(ev: dict) -> str:

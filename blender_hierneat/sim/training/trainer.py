@@ -30,7 +30,7 @@ from ..control.controller import Controller, Module, build_network, mjcf_hash, t
 from ..control.playback import (DEFAULT_TARGETS, ZeroNet, posing_figures, reaching_figures, standing_figures,
                                target_met)
 from ..physics.episodes import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
-from .events import EventLog
+from .events import EventLog, JobReporter
 from ..physics.layout import make_layout
 from ..physics.mjcf import SimSettings, build_mjcf, compile_model
 from ..neat.evolution import Evolution
@@ -79,7 +79,8 @@ def add_seed_connections(evo: Evolution, pairs: Sequence[tuple[int, int]]) -> No
 
 
 class Trainer:
-    """Runs a TrainSettings on a rig, emitting events and checkpoints."""
+    """Runs a TrainSettings on a rig, writing checkpoints; its :class:`.events.JobReporter` writes
+    every job event (``events`` is that reporter's EventLog)."""
 
     def __init__(self, spec: RigSpec, settings: TrainSettings, *, workers: int = 0,
                  events: Optional[EventLog] = None, checkpoint_dir: Optional[str] = None,
@@ -92,7 +93,7 @@ class Trainer:
         self.cm = compile_model(spec, self.sim, xml=self.xml)
         self.layout = make_layout(spec.dof_names)
         self.runner = EpisodeRunner(self.cm, self.layout, nthread=workers)
-        self.events = events or EventLog(progress=False)
+        self.reporter = JobReporter(events or EventLog(progress=False))
         self.checkpoint_dir = checkpoint_dir
         # folders that exist now must still exist at each checkpoint: one deleted under a running
         # job (its job folder removed) stops the training instead of being silently re-created
@@ -109,6 +110,14 @@ class Trainer:
         self.history: list[dict] = []
         self.final_pool: list = []          # the last evaluated generation's best genomes
         self._pd_cache: dict = {}           # PD-alone survival on validation episodes
+
+    @property
+    def events(self) -> EventLog:
+        return self.reporter.log
+
+    @events.setter
+    def events(self, log: EventLog) -> None:
+        self.reporter = JobReporter(log)
 
     # ------------------------------------------------------------ evaluation
     def evaluate_genomes(self, genomes: list, task: TaskSettings, seeds: Sequence[int]) -> np.ndarray:
@@ -136,8 +145,8 @@ class Trainer:
         s = self.settings
         stages = s.stages()
         if self.evolution is None and self.stage_index == 0:
-            self.events.emit("start", modules=[m for m, _ in stages], baseline=s.baseline, seed=s.seed,
-                             population=s.population, rig=self.spec.name)
+            self.reporter.job_started(modules=[m for m, _ in stages], baseline=s.baseline, seed=s.seed,
+                                      population=s.population, rig=self.spec.name)
         while self.stage_index < len(stages):
             stage, generations = stages[self.stage_index]
             task = s.stage_task(stage)
@@ -148,6 +157,8 @@ class Trainer:
                 if s.seed_connections:
                     add_seed_connections(self.evolution,
                                          seed_pairs(self.spec, self.layout, task, task_inputs(self.layout, task.name)))
+            if self.reporter not in self.evolution.reporters.reporters:    # new, or restored from a checkpoint
+                self.evolution.add_reporter(self.reporter)
             fit = self._fitness_function(stage, task)
             while True:
                 if self.cancel_requested.is_set():
@@ -161,32 +172,57 @@ class Trainer:
                     check = self.check_target(stage, best) if s.stop_at_targets else None
                     if check is not None:
                         best.history[-1] = {**best.history[-1], "target_check": check}
-                        self.events.emit("target_check", module=stage, generation=gen, **check)
+                        self.reporter.target_checked(stage, gen, check)
                     if at_cap or check["met"]:
                         break
-                t0 = time.monotonic()
                 stats = self.evolution.run_generation(fit)
                 row = {"module": stage, "generation": gen, "best": round(stats["best_fitness"], 6),
                        "mean": round(stats["mean_fitness"], 6), "species": stats["species"],
                        "best_hidden": len(self.final_pool[0].nodes) - self.layout.n_outputs,
                        "best_connections": sum(1 for c in self.final_pool[0].connections.values() if c.enabled)}
                 self.history.append(row)
-                self.events.emit("generation", generations=generations, fitness_max=fmax,
-                                 evaluations=s.population * s.episodes,
-                                 seconds=round(time.monotonic() - t0, 3), **row)
+                self.reporter.generation_done(row, generations=generations, fitness_max=fmax,
+                                              evaluations=s.population * s.episodes)
                 self.save_checkpoint()
             self.frozen.append(best)
             done = {"module": stage, "best": best.history[-1]["best"] if best.history else None,
                     "validation": best.history and best.history[-1].get("validation"), "generations_run": gen}
             if check is not None:
                 done.update(target_met=check["met"], target=check["target"], figures=check["figures"])
-            self.events.emit("module_done", **done)
+            self.reporter.module_done(**done)
             self.stage_index += 1
             self.evolution = None
             self.history = []
             self.final_pool = []
             self.save_checkpoint()
         return self.controller()
+
+    def run_job(self, out: str, save=None) -> tuple[str, Optional[Controller]]:
+        """Run to the end and write the controller to ``out`` (with ``save(controller)`` if given);
+        the reporter ends the event stream.
+
+        Returns ("done", controller), or ("cancelled", the best controller so far, written to
+        ``out``, or None if no generation had finished); any other exception is reported as an
+        ``error`` event and raised."""
+        save = save or (lambda c: c.save(out))
+        try:
+            try:
+                ctl = self.run()
+            except Cancelled:
+                self.save_checkpoint()
+                partial = self.controller(partial=True)
+                if not partial.modules:
+                    self.reporter.job_cancelled(None, [])
+                    return "cancelled", None
+                save(partial)
+                self.reporter.job_cancelled(out, partial.module_names())
+                return "cancelled", partial
+            save(ctl)
+            self.reporter.job_done(out, ctl.module_names())
+            return "done", ctl
+        except Exception as exc:  # the event stream must say why a job died
+            self.reporter.job_failed(exc)
+            raise
 
     def check_target(self, stage: str, module: Module) -> dict:
         """Measure a module's choice against its behaviour target on ``validation_trials`` episodes
@@ -282,8 +318,8 @@ class Trainer:
             raise OSError(f"cannot write checkpoint {path}: {exc.strerror or exc} ({kept})") from None
         if self.checkpoint_dir not in self._watched_dirs:
             self._watched_dirs.append(self.checkpoint_dir)
-        self.events.emit("checkpoint", path=path, module=self.settings.stages()[min(self.stage_index,
-                         len(self.settings.stages()) - 1)][0])
+        self.reporter.checkpoint_written(path, self.settings.stages()[min(self.stage_index,
+                                         len(self.settings.stages()) - 1)][0])
         return path
 
     @classmethod

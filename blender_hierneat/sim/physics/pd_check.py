@@ -181,22 +181,48 @@ class RigCheck:
         return "\n".join(lines)
 
 
+SUPPORT_TOL = 0.002   # m: a collider point this close to the floor at rest supports the body
+
+
+def _support_points(m, d) -> list[np.ndarray]:
+    """Floor-level points (xy) of the character's colliders at rest: box corners, sphere and
+    capsule bottoms within SUPPORT_TOL of the floor (z = 0), whether or not MuJoCo has made a
+    contact there yet (a sole 1e-17 m above the floor has none at t = 0)."""
+    import mujoco
+
+    pts = []
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] == 0 or m.geom_group[g] != 3:       # collider class only
+            continue
+        pos, mat, size = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            cand = pos + (signs * size) @ mat.T
+        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            cand = (pos - [0.0, 0.0, size[0]])[None]
+        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            cand = pos + np.array([[0, 0, -size[1]], [0, 0, size[1]]]) @ mat.T - [0.0, 0.0, size[0]]
+        else:
+            continue
+        pts += [c[:2] for c in cand if c[2] < SUPPORT_TOL]
+    return pts
+
+
 def _rest_state(cm: CompiledModel):
-    """At home: character-character contacts (body pairs), the floor contact points' hull, COM xy."""
+    """At home: character-character contacts (body pairs), the support polygon, COM xy."""
     import mujoco
 
     m = cm.model
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     mujoco.mj_forward(m, d)
-    touching, floor_points = set(), []
+    touching = set()
     for c in d.contact[:d.ncon]:
         b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
-        if b1 == 0 or b2 == 0:
-            floor_points.append(np.array(c.pos[:2]))
-        else:
+        if b1 and b2:
             touching.add(tuple(sorted((m.body(b1).name, m.body(b2).name))))
-    hull = convex_hull(np.array(floor_points)) if floor_points else np.zeros((0, 2))
+    support = _support_points(m, d)
+    hull = convex_hull(np.array(support)) if support else np.zeros((0, 2))
     return sorted(touching), hull, d.sensordata[cm.sensor["com"]][:2].copy()
 
 
@@ -218,6 +244,9 @@ def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = Non
         cause = "bodies in contact at rest push apart from t = 0: " + ", ".join(f"{a} - {b}" for a, b in touching)
         if run.fall_step is None and run.diverged_step is None:
             cause += " (it stays upright, pushed)"
+    elif len(hull) < 3:
+        failure = "no support polygon"
+        cause = "at rest fewer than three collider points touch the floor (the feet do not stand flat)"
     elif margin < 0:
         failure = "centre of mass outside the support polygon"
         cause = (f"at rest the centre of mass is {100 * -margin:.1f} cm outside the polygon of the foot contacts "

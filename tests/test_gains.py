@@ -47,7 +47,7 @@ def test_gains_follow_the_load_and_the_clamp_rises_only_where_needed():
     for _, d in short.dofs:
         assert d.torque_limit == TORQUE_LIMIT and d.kv is None        # kv = 2 sqrt(kp)
     ankle = tall.body("foot_l").dofs[0]
-    assert ankle.torque_limit > 1.9 * TORQUE_LIMIT
+    assert ankle.torque_limit > 1.5 * TORQUE_LIMIT
     assert f"{ankle.name} {ankle.torque_limit:.0f} Nm" in tall.notes
     assert "Torque limits raised" not in short.notes
 

@@ -105,13 +105,19 @@ GAINS_SOURCE = (
 # most loaded joint of each kind (measured, tests/test_gains.py re-measures it), so
 # kp = GAIN_TABLE[kind] x load / REFERENCE_LOAD[kind] keeps the measured safety factor of the
 # default humanoid's gains (ankle 1.26, knee 2.2, hip 2.7, spine 3.1, neck 4.5, shoulder 11,
-# elbow 27) on a character of any size. Kinds without a reference use SAFETY_GENERIC.
+# elbow 27) on a character of any size. Kinds without a reference use SAFETY_GENERIC. A leg
+# joint that holds a gravity torque in the rest pose (a bent knee: Rigify's stand 4.5 cm
+# forward) gets at least that torque / MAX_REST_SAG (measured on the generated Rigify rig:
+# the knees at the load gain sagged, the COM crept back over its short heels and it fell at
+# 3.2 s; 1.34x that gain fell at 5.6 s, 1.6x and 2x stood 20 s).
 REFERENCE_LOAD = {"spine": 95.7, "neck": 8.92, "shoulder": 10.74, "elbow": 3.32, "hip": 110.0,
                   "knee": 358.9, "ankle": 634.1, "toes": 0.0700}
 SAFETY_GENERIC = 10.0
 KP_FLOOR = 1.0                 # Nm/rad: the least gain a load-scaled joint gets
 GAIN_MODELS = ("table", "load")
-TORQUE_LIMIT = 200.0           # Nm: the clamp, raised only where a joint's load is above the reference
+TORQUE_LIMIT = 200.0           # Nm: the clamp, raised only where holding the load needs more:
+HOLD_TILT = 0.3                # rad: ... the load tilted this far (m g l sin 0.3: the default's ankle 188 Nm)
+MAX_REST_SAG = 0.005           # rad: a leg joint that holds a torque at rest (a bent knee) sags at most this
 
 # Distal, light joints need armature to stay stable at dt = 0.005 (measured).
 ARMATURE_TABLE = {"elbow": 0.1, "neck": 0.1, "toes": 0.1, "shoulder": 0.05, "ankle": 0.05}
@@ -334,10 +340,10 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
     return spec.validate()
 
 
-def joint_loads(spec: RigSpec, gravity: float = 9.81) -> dict[str, float]:
-    """The load (Nm/rad) on each non-root body's joint at rest: the mass it holds x g x the
-    distance from the joint to that mass's centre (see REFERENCE_LOAD). Centres of the bodies
-    are their first collider's centres (MuJoCo's, for one geom of uniform density)."""
+def _held(spec: RigSpec, gravity: float) -> dict[str, tuple[float, np.ndarray, np.ndarray, np.ndarray, bool]]:
+    """Per non-root body: (mass its joint holds, that mass's centre, joint position, body
+    rotation, on a foot's path) at rest, world frame. Centres of the bodies are their first
+    collider's centres (MuJoCo's, for one geom of uniform density)."""
     xpos, xquat = forward_kinematics(spec.bodies)
     world = {b.name: (xpos[i], quat_to_mat(xquat[i])) for i, b in enumerate(spec.bodies)}
     com = {b.name: world[b.name][0] + world[b.name][1] @ np.asarray(b.colliders[0].pos, float)
@@ -356,7 +362,7 @@ def joint_loads(spec: RigSpec, gravity: float = 9.81) -> dict[str, float]:
             cur = parent[cur]
     total = sum(mass.values())
     centre = sum(mass[n] * com[n] for n in mass) / total
-    loads = {}
+    out = {}
     for b in spec.bodies[1:]:
         m_sub = sum(mass[n] for n in subtree[b.name])
         c_sub = sum(mass[n] * com[n] for n in subtree[b.name]) / m_sub
@@ -364,13 +370,34 @@ def joint_loads(spec: RigSpec, gravity: float = 9.81) -> dict[str, float]:
             m, c = total - m_sub, (total * centre - m_sub * c_sub) / (total - m_sub)
         else:
             m, c = m_sub, c_sub
-        loads[b.name] = float(m * gravity * np.linalg.norm(c - world[b.name][0]))
-    return loads
+        out[b.name] = (m, c, world[b.name][0], world[b.name][1], b.name in support)
+    return out
+
+
+def joint_loads(spec: RigSpec, gravity: float = 9.81) -> dict[str, float]:
+    """The load (Nm/rad) on each non-root body's joint at rest: the mass it holds x g x the
+    distance from the joint to that mass's centre (see REFERENCE_LOAD)."""
+    return {n: float(m * gravity * np.linalg.norm(c - p)) for n, (m, c, p, _, _) in _held(spec, gravity).items()}
+
+
+def rest_torques(spec: RigSpec, gravity: float = 9.81) -> dict[str, float]:
+    """The gravity torque (Nm) about each DoF's axis that a leg joint (on a foot's path) holds
+    in the rest pose standing on both feet (half of the mass above it each), e.g. a bent knee."""
+    out, held = {}, _held(spec, gravity)
+    for b in spec.bodies[1:]:
+        m, c, p, rot, support = held[b.name]
+        if not support:
+            continue
+        moment = np.cross(c - p, [0.0, 0.0, -m * gravity]) / 2.0
+        for d in b.dofs:
+            out[d.name] = float(abs(np.dot(moment, rot @ np.asarray(d.axis, float))))
+    return out
 
 
 def _scale_gains(spec: RigSpec, dofs: Sequence[tuple[str, str, str]]) -> None:
     """Set kp (and where needed the torque limit) of ``dofs`` from the joint loads."""
     loads = joint_loads(spec)
+    sag_torque = rest_torques(spec)
     parent = {b.name: b.parent for b in spec.bodies}
     kind_of = {b: k for b, _, k in dofs}
 
@@ -395,18 +422,19 @@ def _scale_gains(spec: RigSpec, dofs: Sequence[tuple[str, str, str]]) -> None:
         load = series_load(body_name)
         d = next(d for d in spec.body(body_name).dofs if d.name == dof_name)
         if kind in REFERENCE_LOAD:
-            ratio = load / REFERENCE_LOAD[kind]
-            d.kp = max(KP_FLOOR, GAIN_TABLE[kind] * ratio)
-            if ratio > 1.0:
-                d.torque_limit = TORQUE_LIMIT * ratio
-                raised.append(f"{dof_name} {d.torque_limit:.0f} Nm")
+            d.kp = max(KP_FLOOR, GAIN_TABLE[kind] * load / REFERENCE_LOAD[kind])
         else:
             d.kp = max(KP_FLOOR, SAFETY_GENERIC * load)
-        d.kp = float(round(d.kp, 3))
+        held = sag_torque.get(dof_name, 0.0)
+        d.kp = float(round(max(d.kp, held / MAX_REST_SAG), 3))
+        needed = max(loads[body_name] * math.sin(HOLD_TILT), 2.0 * held)
+        if needed > TORQUE_LIMIT:
+            d.torque_limit = float(round(needed, 3))
+            raised.append(f"{dof_name} {d.torque_limit:.0f} Nm")
     spec.gains_source = GAINS_SOURCE + LOAD_GAINS_SOURCE
     if raised:
-        spec.notes = (f"{spec.notes} Torque limits raised above {TORQUE_LIMIT:g} Nm where the joint holds more "
-                      f"load than the default humanoid's (limit x load / reference): {', '.join(raised)}.").strip()
+        spec.notes = (f"{spec.notes} Torque limits raised above {TORQUE_LIMIT:g} Nm where holding the load "
+                      f"tilted by {HOLD_TILT:g} rad (or twice the rest torque) needs more: {', '.join(raised)}.").strip()
 
 
 LOAD_GAINS_SOURCE = (" Scaled to this character: kp = table kp x joint load / the default humanoid's load for the "

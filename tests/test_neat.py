@@ -315,8 +315,7 @@ STATE_SETTINGS = dict(pop_size=30, node_add_prob=0.4, conn_add_prob=0.5,
 def test_evolution_resume_is_exact():
     n, k = 8, 3
     straight = Evolution.create(make_neat_config(8, 3, NeatSettings(**STATE_SETTINGS)), 42)
-    for _ in range(n):
-        straight.run_generation(_fitness)
+    stats = [straight.run_generation(_fitness) for _ in range(n)]
     resumed = Evolution.create(make_neat_config(8, 3, NeatSettings(**STATE_SETTINGS)), 42)
     for _ in range(k):
         resumed.run_generation(_fitness)
@@ -330,7 +329,9 @@ def test_evolution_resume_is_exact():
     assert genome_to_dict(fresh.best_genome) == genome_to_dict(straight.best_genome)
     assert fresh.to_json() == straight.to_json()
     assert fresh.generation == n
-    assert len(straight.species.species) > 1 or straight.best_genome.fitness > -1.0
+    # the resumed state was not trivial: several species, and evolution had improved on generation 0
+    assert max(s["species"] for s in stats[:k]) > 1
+    assert stats[-1]["best_ever_fitness"] > stats[0]["best_fitness"]
 
 
 RESUME_SCRIPT = """

@@ -21,14 +21,15 @@ def test_fitness_eq6_by_hand():
     assert fitness_max(task) == pytest.approx(600.0)
 
 
-def test_fitness_nonfinite_errors_are_failures():
-    task = default_task("posing")
+def test_fitness_nonfinite_errors_earn_no_bonus_and_never_a_nan():
+    """A NaN or infinite error gives its objective the factor 1 (no bonus), never a NaN fitness.
+    (Episodes that go non-finite fail as diverged with fitness 0: tests/test_train.py.)"""
+    task = default_task("posing")      # weights rest_pose 1, rest_pose_end 2
     errors = {"rest_pose": np.array([np.nan, np.inf, 0.0]), "rest_pose_end": np.array([0.0, 0.0, np.nan])}
     f = fitness_fw(errors, task, [150, 150, 150], 150)
     assert np.all(np.isfinite(f))
-    # an infinite error gives its factor 1 (no bonus), never a NaN fitness
-    assert f[1] == pytest.approx(100 * 1 * (1 + 2.0))
-    assert f[0] == pytest.approx(100 * 1 * (1 + 2.0))
+    assert f[0] == f[1] == pytest.approx(100 * 1 * (1 + 2.0))      # rest_pose: no bonus; rest_pose_end: full
+    assert f[2] == pytest.approx(100 * (1 + 1.0) * 1)                # rest_pose: full; rest_pose_end: no bonus
 
 
 def test_each_task_adds_to_its_predecessor():
@@ -119,10 +120,12 @@ def test_dof_groups_follow_the_roles():
 
 
 def test_seed_connections_start_every_genome_at_zero():
-    from blender_hierneat.sim.control.controller import task_inputs
+    from blender_hierneat.sim.control.controller import build_network, task_inputs
+    from blender_hierneat.sim.neat import Evolution, make_neat_config
     from blender_hierneat.sim.physics.layout import make_layout
     from blender_hierneat.sim.rig.spec import RigSpec
-    from blender_hierneat.sim.training.trainer import seed_pairs
+    from blender_hierneat.sim.training.settings import TrainSettings
+    from blender_hierneat.sim.training.trainer import add_seed_connections, seed_pairs
     from conftest import DEFAULT_RIG
 
     spec = RigSpec.load(DEFAULT_RIG)
@@ -136,3 +139,23 @@ def test_seed_connections_start_every_genome_at_zero():
     stand = seed_pairs(spec, layout, default_task("standing"), task_inputs(layout, "standing"))
     # posing and standing never read the reach inputs
     assert not any(layout.inputs[-i - 1].startswith(("reach", "target:", "hand_error")) for i, _ in stand)
+    # every genome of a fresh population gets them, enabled, at weight 0 -- except where its own
+    # random initial connections (TRAINING_NEAT "partial_direct 0.02") already hold that pair:
+    # that connection keeps its random weight (add_seed_connections adds only missing pairs)
+    settings = TrainSettings(population=10)
+    evo = Evolution.create(make_neat_config(layout.n_inputs, layout.n_outputs, settings.neat_settings("reaching")), 3)
+    before = {g.key: set(g.connections) for _, g in evo.genomes()}
+    add_seed_connections(evo, reach)
+    genomes = [g for _, g in evo.genomes()]
+    assert len(genomes) == 10
+    for g in genomes:
+        for key in reach:
+            assert g.connections[key].enabled
+            assert (g.connections[key].weight == 0.0) == (key not in before[g.key])
+    # so the added seeds, on their own, change nothing: they add exactly 0 to every output
+    for g in genomes:
+        for key in [k for k in g.connections if k not in set(reach) or k in before[g.key]]:
+            del g.connections[key]
+    x = np.random.default_rng(0).normal(size=(len(genomes), layout.n_inputs))
+    out = build_network(layout, [], candidates=genomes, candidate_inputs=task_inputs(layout, "reaching")).activate(x)
+    assert np.all(out == 0.0)

@@ -216,11 +216,36 @@ def test_modules_are_switched_by_their_task_not_their_name(trained):
 
 
 def test_evaluate_reports_the_figures(trained):
+    """Each figure is what its docstring says, re-measured here episode by episode."""
+    from dataclasses import replace
+
+    from blender_hierneat.sim.control.playback import controller_network
+    from blender_hierneat.sim.physics.tasks import PushSettings, ReachSettings, default_task
+
     _, ctl, _, _ = trained
-    out = evaluate_controller(ctl, trials=3, standing_seconds=2.0, reach_cycles=1)
-    for key in ("posing_rms_rad", "standing_survival", "reach_error_m", "falls", "pd_only_standing_survival"):
-        assert key in out
-    assert 0.0 <= out["standing_survival"] <= 1.0
+    trials, seed = 3, 12345
+    out = evaluate_controller(ctl, trials=trials, seed=seed, standing_seconds=2.0, reach_cycles=1)
+    runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=1)
+    hz, net = ctl.sim.control_hz, controller_network(ctl)
+    seeds = [seed + 1000 * i for i in range(trials)]
+    posing = ctl.modules[0].task
+    rms = [runner.run(net, 1, posing, make_schedule(posing, hz, s), terminate=False).pose_rms_end[0] for s in seeds]
+    assert out["posing_rms_rad"] == round(float(np.median(rms)), 5)            # median RMS at the end
+    standing = replace(ctl.modules[1].task, pushes=ctl.modules[1].task.pushes or PushSettings())
+    upright = [runner.run(net, 1, standing, make_schedule(standing, hz, s + 1, seconds=2.0)).failure[0] == 0
+               for s in seeds]
+    alone = [runner.run(ZeroNet(ctl.layout.n_outputs), 1, standing,
+                        make_schedule(standing, hz, s + 1, seconds=2.0)).failure[0] == 0 for s in seeds]
+    assert out["standing_survival"] == round(float(np.mean(upright)), 4)       # pushed episodes without a fall
+    assert out["pd_only_standing_survival"] == round(float(np.mean(alone)), 4)
+    reaching = default_task("reaching")                                         # this controller has none
+    r = reaching.reach or ReachSettings()
+    reach_s = r.first_phase_seconds + r.reach_seconds + r.return_seconds
+    res = [runner.run(net, 1, reaching, make_schedule(reaching, hz, s + 2, seconds=reach_s)) for s in seeds]
+    ends = [e for x in res for e in x.reach_end_errors[0]]
+    assert out["reach_cycles_completed"] == len(ends)
+    assert out["reach_error_m"] == (round(float(np.median(ends)), 4) if ends else None)
+    assert out["reach_falls"] == sum(int(x.failure[0] != 0) for x in res)
 
 
 def _bad(path, tmp_path, fn):

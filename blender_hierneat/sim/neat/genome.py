@@ -218,10 +218,6 @@ class HierGenomeConfig(DefaultGenomeConfig):
         self.node_indexer = count(nxt)
         return nxt
 
-    def set_next_node_key(self, value) -> None:
-        """Restore the node-id counter (int, or None for neat's lazy start)."""
-        self.node_indexer = None if value is None else count(int(value))
-
     def __getstate__(self):
         nxt = self.peek_next_node_key()        # restores the live counter
         state = self.__dict__.copy()

@@ -234,7 +234,8 @@ def default_task(name: str) -> TaskSettings:
 def fitness_fw(errors: dict, task: TaskSettings, survived_steps, total_steps: int) -> np.ndarray:
     """Equation 6 for a batch: errors[objective] (B,), survived_steps (B,) -> fitness (B,).
 
-    Non-finite errors count as failure (fitness 0)."""
+    A non-finite error earns its objective no bonus (factor 1); a non-finite result is 0. (A
+    simulation that goes non-finite fails as diverged, fitness 0, in the episode runner.)"""
     steps = np.asarray(survived_steps, float)
     f = 100.0 * steps / float(total_steps)
     for name, w in task.weights.items():

@@ -61,7 +61,7 @@ import json
 import math
 import re
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -761,8 +761,3 @@ def orthonormal_bone_frame(m3: np.ndarray) -> tuple[np.ndarray, bool]:
     z /= np.linalg.norm(z)
     x = np.cross(y, z)
     return np.column_stack([x, y, z]), uniform
-
-
-def as_dict_roles(roles: Any) -> dict[str, str]:
-    """Roles dataclass -> {role: body}."""
-    return {r: getattr(roles, r) for r in ROLE_NAMES}

@@ -660,8 +660,9 @@ def cancel_job(job: Job) -> None:
 def terminate_all(timeout: float = 10.0) -> None:
     """Stop every running job (cancel, then kill what is still there after ``timeout`` s) and reap them.
 
-    Called at interpreter exit, when another file is loaded, and when the add-on
-    is disabled."""
+    Called at interpreter exit (atexit) and by headless.py before it leaves. Loading another
+    file or disabling the add-on only cancels the jobs (ops/training.py, without waiting, so
+    the UI never hangs); this reaps them at exit."""
     running = running_jobs()
     for job in running:
         cancel_job(job)

@@ -11,7 +11,7 @@ from blender_hierneat.sim.util.geometry import quat_mul
 from blender_hierneat.sim.control.trajectory import (TRAJECTORY_FORMAT, Trajectory, TrajectoryBody, TrajectoryError,
                                              make_continuous, states_from_trajectory, trajectory_from_states)
 
-from ops_helpers import DEFAULT_RIG
+from conftest import DEFAULT_RIG
 
 
 def _axis_angle(axis, angle):

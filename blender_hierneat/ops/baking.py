@@ -40,6 +40,26 @@ class _Pending:
     def __init__(self, job: jobs.PlayJob, scene: str, armature: str, describe: str, save_trajectory: str):
         self.job, self.scene, self.armature = job, scene, armature
         self.describe, self.save_trajectory = describe, save_trajectory
+        self.loader = None              # the thread reading the finished trajectory (off the main thread)
+        self.trajectory = None
+        self.load_error = None
+
+    def load_in_background(self) -> None:
+        """Parse and check the worker's trajectory file in a thread (the main thread only keys it)."""
+        import threading
+
+        from ..sim.control.trajectory import Trajectory
+
+        def load():
+            try:
+                self.trajectory = Trajectory.load(self.job.trajectory_path)
+                if self.save_trajectory:
+                    self.trajectory.save(self.save_trajectory)
+            except Exception as exc:
+                self.load_error = exc
+
+        self.loader = threading.Thread(target=load, name="hierneat-bake-load", daemon=True)
+        self.loader.start()
 
 
 _pending: Optional[_Pending] = None
@@ -71,7 +91,6 @@ def start(context: bpy.types.Context, arm: bpy.types.Object, controller: str, re
 
 def _finish(p: _Pending, st: jobs.PlayStatus) -> tuple:
     """Key the trajectory (DONE) and return (level, message) for the report."""
-    from ..sim.control.trajectory import Trajectory
     from . import bake as bake_mod
 
     if st.state != jobs.DONE:
@@ -80,9 +99,9 @@ def _finish(p: _Pending, st: jobs.PlayStatus) -> tuple:
     arm = bpy.data.objects.get(p.armature)
     if scene is None or arm is None:
         return "ERROR", f"bake failed: the armature {p.armature!r} or scene {p.scene!r} is gone"
-    traj = Trajectory.load(p.job.trajectory_path)
-    if p.save_trajectory:
-        traj.save(p.save_trajectory)
+    if p.load_error is not None:
+        raise p.load_error
+    traj = p.trajectory
     action = bake_mod.bake_trajectory(arm, traj, scene=scene)
     frames, _ = bake_mod.sample_frames(traj, scene.frame_start, scene.frame_end, bake_mod.scene_fps(scene))
     text = st.summary.get("description", "")
@@ -95,11 +114,18 @@ def _tick() -> Optional[float]:
     p = _pending
     if p is None:
         return None
+    changed = True
     try:
         st = jobs.poll_play_job(p.job)
         wm = bpy.context.window_manager
         state = wm.hierneat_bake
+        changed = st.finished or abs(state.progress - st.progress) >= 0.01
         state.progress = st.progress
+        if st.state == jobs.DONE and p.loader is None:
+            p.load_in_background()
+            state.message = "writing the keys"
+        if st.finished and p.loader is not None and p.loader.is_alive():
+            return POLL_SECONDS
         if st.finished:
             try:
                 level, message = _finish(p, st)
@@ -113,9 +139,10 @@ def _tick() -> Optional[float]:
             deps.report(level, message)
     except Exception:
         traceback.print_exc()
-    from .training import redraw_sidebars
+    if changed:                               # a redraw costs a window composite: only when the bar moves
+        from .training import redraw_sidebars
 
-    redraw_sidebars()
+        redraw_sidebars()
     jobs.forget_finished()
     return POLL_SECONDS if _pending is not None else None
 

@@ -169,21 +169,49 @@ def _finished_modules(job) -> list:
     return out
 
 
+_SUMMARIES: dict = {}
+
+
 def _controller(path: str) -> tuple[object, str]:
-    """The controller in the file (cached by the loader), or (None, why not)."""
+    """What the panel needs of the controller file (its modules' tasks, baseline or not), read from
+    its JSON without building the model (the full check runs when baking), cached by size and
+    modification time; or (None, why not)."""
     if not path:
         return None, "no controller yet: train one or choose a file"
     if path.startswith("//") and not bpy.data.filepath:
         return None, "the path is relative to an unsaved .blend"
     full = bpy.path.abspath(path)
-    if not os.path.isfile(full):
-        return None, "controller file not found"
     try:
-        from .playback import load_controller
+        st = os.stat(full)
+    except OSError:
+        return None, "controller file not found"
+    key = (full, st.st_size, st.st_mtime_ns)
+    if key not in _SUMMARIES:
+        _SUMMARIES.clear()
+        _SUMMARIES[key] = _read_summary(full)
+    return _SUMMARIES[key]
 
-        return load_controller(full), ""
-    except Exception as exc:                 # the panel must draw whatever the file holds
-        return None, f"unreadable controller: {exc}"
+
+class _Summary:
+    def __init__(self, tasks: set, baseline: bool):
+        self.tasks, self.baseline = tasks, baseline
+
+
+def _read_summary(path: str) -> tuple[object, str]:
+    import json
+
+    try:
+        if os.path.getsize(path) > 256 << 20:
+            return None, "unreadable controller: larger than 256 MB"
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+        tasks = set()
+        for m in data["modules"]:
+            task = m["task"]
+            tasks.add(task["name"] if isinstance(task, dict) else str(task))
+        return _Summary(tasks, bool(data.get("baseline", False))), ""
+    except (OSError, ValueError, KeyError, TypeError) as exc:      # the panel draws whatever the file holds
+        return None, f"unreadable controller: {type(exc).__name__}: {exc}"
 
 
 def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
@@ -198,7 +226,7 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
             draw_wrapped(col, context, why, icon="INFO")
         else:
             row = col.row(align=True)
-            tasks = {m.task.name for m in ctl.modules}
+            tasks = ctl.tasks
             for m in MODULES:
                 if m in tasks:
                     row.prop(pb, f"use_{m}", toggle=True)

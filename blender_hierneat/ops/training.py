@@ -20,6 +20,7 @@ handler cancel running jobs too.
 # No `from __future__ import annotations`: Blender reads the property annotations as objects.
 import os
 import tempfile
+import time
 import traceback
 from typing import Optional
 
@@ -42,6 +43,7 @@ _active_scene: str = ""                     # the scene that started it (gets it
 # module -> [(generation, best, fitness max)] of the followed job, each entry from its own event
 # (one poll can hold one module's last generation and the next one's first)
 _history: dict = {}
+_last_redraw = 0.0
 CANCELLING_MESSAGE = "cancelling: the worker saves the best controller so far"
 
 
@@ -175,6 +177,8 @@ def check_active_job(wm: Optional[bpy.types.WindowManager] = None) -> tuple[Opti
         _sync(wm, job, st)
     if not st.finished or was_finished:
         return st, None
+    if bpy.data.filepath and _in_temp_base(job.folder):       # saved while it ran: it moves now
+        move_jobs_next_to(bpy.data.filepath)
     used = _offer_controller(st.controller) if st.controller else False
     offer = "" if used or not st.controller else "; Use Trained Controller in the panel to play it"
     if st.state == jobs.DONE:
@@ -202,13 +206,20 @@ def _tick() -> Optional[float]:
     job = _active
     if job is None:
         return None
+    global _last_redraw
+    changed = True
     try:
         st, outcome = check_active_job()
+        changed = bool(st is None or st.events or st.finished)
         if outcome is not None:
             deps.report(next(iter(outcome[0])), outcome[1])
     except Exception:
         traceback.print_exc()
-    redraw_sidebars()
+    # A redraw costs Blender a window composite: redraw when an event came, else once a second (elapsed time)
+    now = time.monotonic()
+    if changed or now - _last_redraw >= 1.0:
+        _last_redraw = now
+        redraw_sidebars()
     jobs.forget_finished()
     return jobs.POLL_SECONDS if _active is not None and not _active.status.finished else None
 
@@ -219,10 +230,107 @@ def _start_timer() -> None:
 
 
 # ------------------------------------------------------------------ operators
+_temp_bases: list = []         # temporary job folders of unsaved files (this session's)
+
+
 def _job_base_folder() -> str:
     if bpy.data.filepath:
         return bpy.path.abspath("//hierneat_jobs")
-    return tempfile.mkdtemp(prefix="hierneat_jobs_")
+    base = tempfile.mkdtemp(prefix="hierneat_jobs_")
+    _temp_bases.append(base)
+    return base
+
+
+def _in_temp_base(folder: str) -> bool:
+    return any(os.path.dirname(os.path.abspath(folder)) == b for b in _temp_bases)
+
+
+def move_jobs_next_to(blend_path: str) -> list:
+    """The finished jobs of an unsaved file, moved into ``hierneat_jobs/`` next to ``blend_path``
+    (the file is being saved there); scene controller paths into them follow, relative to the
+    .blend. A running job moves when it ends. Returns the new folders."""
+    import shutil
+
+    dest_base = os.path.join(os.path.dirname(os.path.abspath(blend_path)), "hierneat_jobs")
+    moved = []
+    for base in list(_temp_bases):
+        for name in sorted(os.listdir(base)) if os.path.isdir(base) else []:
+            old = os.path.join(base, name)
+            if any(j.folder == old and j.process.poll() is None for j in jobs.running_jobs()):
+                continue
+            os.makedirs(dest_base, exist_ok=True)
+            new = os.path.join(dest_base, name)
+            if os.path.exists(new):
+                continue
+            shutil.move(old, new)
+            moved.append(new)
+            _retarget(old, new, blend_path)
+        if os.path.isdir(base) and not os.listdir(base):
+            os.rmdir(base)
+            _temp_bases.remove(base)
+    return moved
+
+
+def _retarget(old: str, new: str, blend_path: str) -> None:
+    """Paths into the moved job folder ``old`` now point into ``new`` (relative to the .blend)."""
+    blend_dir = os.path.dirname(os.path.abspath(blend_path))
+
+    def follow(path: str) -> str:
+        full = os.path.abspath(bpy.path.abspath(path)) if path else ""
+        if full and os.path.commonpath([full, old]) == old:
+            moved = os.path.join(new, os.path.relpath(full, old))
+            try:
+                return "//" + os.path.relpath(moved, blend_dir).replace(os.sep, "/")
+            except ValueError:
+                return moved
+        return path
+
+    for scene in bpy.data.scenes:
+        if hasattr(scene, "hierneat"):
+            pb = scene.hierneat.playback
+            pb.controller_path = follow(pb.controller_path)
+    for wm in bpy.data.window_managers:
+        s = wm.hierneat_job
+        if s.folder and os.path.abspath(s.folder) == old:
+            s.folder = new
+            if s.controller:
+                s.controller = os.path.join(new, os.path.relpath(s.controller, old))
+    for job in jobs.running_jobs() + ([_active] if _active is not None else []):
+        if job.folder == old:
+            job.folder = new
+            job.controller_path = os.path.join(new, "controller.json")
+            job.status.controller = job.controller_path if job.status.controller else None
+    global _set_by_training
+    _set_by_training = {os.path.join(new, os.path.relpath(p, old)) if os.path.commonpath([p, old]) == old else p
+                        for p in _set_by_training}
+
+
+@persistent
+def _on_save_pre(filepath=None, *_args) -> None:
+    """Saving an unsaved file: its finished jobs move next to it before it is written (Blender 4.0+
+    names the path here; 3.4 does not, and save_post moves them after)."""
+    if isinstance(filepath, str) and filepath and _temp_bases:
+        move_jobs_next_to(filepath)
+
+
+@persistent
+def _on_save_post(*_args) -> None:
+    if bpy.data.filepath and _temp_bases:
+        if move_jobs_next_to(bpy.data.filepath):
+            # the file on disk still names the old folder (Blender 3.4): the next save writes the new paths
+            for scene in bpy.data.scenes:
+                if hasattr(scene, "hierneat"):
+                    scene.hierneat.playback.controller_path = scene.hierneat.playback.controller_path
+
+
+def _remove_temp_bases() -> None:
+    """At exit: the unsaved files' job folders go (their workers stopped first)."""
+    import shutil
+
+    jobs.terminate_all()
+    for base in _temp_bases:
+        shutil.rmtree(base, ignore_errors=True)
+    _temp_bases.clear()
 
 
 def _follow(context: bpy.types.Context, job: jobs.Job) -> None:
@@ -391,6 +499,12 @@ def register() -> None:
     bpy.types.WindowManager.hierneat_job = PointerProperty(type=HIERNEAT_PG_job)
     if _on_load_pre not in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.append(_on_load_pre)
+    for handlers, fn in ((bpy.app.handlers.save_pre, _on_save_pre), (bpy.app.handlers.save_post, _on_save_post)):
+        if fn not in handlers:
+            handlers.append(fn)
+    import atexit
+
+    atexit.register(_remove_temp_bases)
 
 
 def unregister() -> None:
@@ -401,5 +515,11 @@ def unregister() -> None:
         bpy.app.timers.unregister(_tick)
     while _on_load_pre in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(_on_load_pre)
+    for handlers, fn in ((bpy.app.handlers.save_pre, _on_save_pre), (bpy.app.handlers.save_post, _on_save_post)):
+        while fn in handlers:
+            handlers.remove(fn)
+    import atexit
+
+    atexit.unregister(_remove_temp_bases)
     del bpy.types.WindowManager.hierneat_job
     _unregister_classes()

@@ -297,3 +297,24 @@ def test_no_worker_outlives_blender(tmp_path, settings, how):
     events, _ = read_events(os.path.join(folder, "events.jsonl"))
     assert events[-1]["type"] == "cancelled" and events[-1]["controller"]
     assert Controller.load(events[-1]["controller"]).module_names() == ["posing"]
+
+
+def test_an_unsaved_files_job_moves_next_to_the_blend_when_saved(tmp_path, settings):
+    """Trained in an unsaved file (a temporary job folder): saving moves the folder to //hierneat_jobs/
+    and the playback controller becomes a path relative to the .blend."""
+    _humanoid(modules=("posing",), generations=1)
+    assert not bpy.data.filepath
+    assert bpy.ops.hierneat.train(settings_path=settings, workers=1) == {"FINISHED"}
+    job = training.active_job()
+    temp_folder = job.folder
+    assert os.path.basename(os.path.dirname(temp_folder)).startswith("hierneat_jobs_")
+    job, _ = _poll_until_finished(timeout=120)
+    assert job.status.state == jobs.DONE
+    blend = tmp_path / "shot.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    moved = tmp_path / "hierneat_jobs" / os.path.basename(temp_folder)
+    assert (moved / "controller.json").is_file() and not os.path.exists(temp_folder)
+    pb = bpy.context.scene.hierneat.playback
+    assert pb.controller_path == f"//hierneat_jobs/{moved.name}/controller.json"
+    assert os.path.samefile(bpy.path.abspath(pb.controller_path), moved / "controller.json")
+    assert bpy.context.window_manager.hierneat_job.folder == str(moved)

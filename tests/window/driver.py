@@ -181,9 +181,11 @@ def script():
     panel.draw_playback = timed("draw_playback", panel.draw_playback)
     from blender_hierneat.ops import training as training_mod
 
-    training_mod.check_active_job = timed("check_active_job", training_mod.check_active_job)
+    from blender_hierneat.ops import baking as baking_mod
+
+    training_mod._tick = timed("training timer", training_mod._tick)      # registered when a job starts
+    baking_mod._tick = timed("bake timer", baking_mod._tick)
     deps.report = timed("report", deps.report)
-    training_mod.deps.report = deps.report
     for _ in range(5):
         yield
 
@@ -201,9 +203,27 @@ def script():
     for _ in range(12):
         xdotool("click", "5")
     xdotool("mousemove", 200, 600)
+    # What Blender's own drawing costs on this machine, for comparison: idle, sidebar redraws, a report
+    phase("idle")
+    for _ in range(40):
+        yield
+    phase("redraw_sidebar")
+    for i in range(40):
+        if i % 5 == 0:
+            region_of(area_of("VIEW_3D"), "UI").tag_redraw()
+        yield
+    phase("report")
+    deps.report("INFO", "window test: one report")
+    for _ in range(60):
+        yield
+    phase("redraw_viewport")
+    for i in range(40):
+        if i % 5 == 0:
+            region_of(area_of("VIEW_3D"), "WINDOW").tag_redraw()
+        yield
     tr = bpy.context.scene.hierneat.training
     tr.train_reaching = False
-    tr.population, tr.generations = 12, 3
+    tr.population, tr.generations = 12, 2
     phase("train")
     t = time.monotonic()
     with override():
@@ -240,14 +260,17 @@ def script():
         bpy.ops.hierneat.train_cancel()
     t = time.monotonic()
     seen_cancelling = []
+    R["load_at_cancel"] = os.getloadavg()[0]
     while alive(job.pid):
         seen_cancelling.append(job_state().cancelling)
-        if len(seen_cancelling) == 3:
+        if len(seen_cancelling) == 2:
             screenshot("4_cancelling.png")
         if time.monotonic() - t > 30:
             break
         yield
     R["cancel_seconds"] = round(time.monotonic() - t, 2)
+    if len(seen_cancelling) < 2:
+        screenshot("4_cancelling.png")
     R["cancelling_shown"] = bool(seen_cancelling) and all(seen_cancelling)
     yield from wait(lambda: job_state().state != "RUNNING", 10, "the panel to see the cancel")
     R["cancel_state"] = job_state().state

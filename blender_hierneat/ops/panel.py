@@ -68,6 +68,7 @@ def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     col.prop(rig, "merge_fingers")
     col.prop(rig, "visual_meshes")
     col.prop(rig, "total_mass")
+    col.prop(rig, "masses")
     col = layout.column(align=True)
     col.prop(rig, "mjcf_path", text="")
     op = col.operator("hierneat.export_mjcf", icon="EXPORT")

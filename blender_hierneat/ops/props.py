@@ -79,9 +79,17 @@ class HIERNEAT_PG_rig(bpy.types.PropertyGroup):
     )
     total_mass: FloatProperty(
         name="Total Mass",
-        description="Mass shared out over the bodies in proportion to collider volume (kg); "
+        description="Mass shared out over the bodies (kg), as Masses says; "
                     "masses stored by Add Humanoid take precedence",
         default=70.0, min=1.0, max=10000.0, unit="MASS",
+    )
+    masses: EnumProperty(
+        name="Masses",
+        description="How Total Mass is shared out over the bodies",
+        items=[("human", "Human", "Winter's segment table (pelvis, trunk, head, arms, legs, feet) for a humanoid; "
+                                  "a rig that is no humanoid falls back to collider volume, and the report says why"),
+               ("volume", "Volume", "In proportion to each body's collider volume (creatures)")],
+        default="human",
     )
     mjcf_path: StringProperty(
         name="MJCF File",
@@ -178,7 +186,8 @@ class HIERNEAT_PG_scene(bpy.types.PropertyGroup):
 def import_options(rig: HIERNEAT_PG_rig) -> ImportOptions:
     """The rig settings as the plain dataclass ``sim`` reads."""
     return ImportOptions(deform_only=rig.deform_only, merge_fingers=rig.merge_fingers,
-                         keep_twist_bones=rig.keep_twist_bones, visual_meshes=rig.visual_meshes, total_mass=rig.total_mass, roles=rig.roles_dict())
+                         keep_twist_bones=rig.keep_twist_bones, visual_meshes=rig.visual_meshes, total_mass=rig.total_mass,
+                         masses=rig.masses, roles=rig.roles_dict())
 
 
 def playback_request(playback: HIERNEAT_PG_playback) -> PlaybackRequest:

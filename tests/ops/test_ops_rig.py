@@ -266,3 +266,16 @@ def test_relative_path_in_an_unsaved_file_is_a_clear_error():
     assert bpy.context.scene.hierneat.rig.mjcf_path == "//character.xml"    # the panel's default
     with pytest.raises(RuntimeError, match="relative to the .blend file, which is not saved yet"):
         bpy.ops.hierneat.export_mjcf()
+
+
+def test_masses_setting_reaches_the_export(tmp_path):
+    """Masses: Human (the default) gives Winter's shares; Volume shares by collider volume."""
+    arm = make_armature()
+    skin_mesh(arm)
+    activate(arm)
+    human = _export_json(tmp_path, "human.json")
+    assert "Winter" in human.notes
+    bpy.context.scene.hierneat.rig.masses = "volume"
+    volume = _export_json(tmp_path, "volume.json")
+    assert "collider volume" in volume.notes and "Winter" not in volume.notes
+    assert abs(human.body("thigh.L").mass - volume.body("thigh.L").mass) > 0.1

@@ -19,7 +19,7 @@ from typing import Optional
 import bpy
 import numpy as np
 
-from ..sim.control.trajectory import Trajectory, TrajectoryError, make_continuous
+from ..sim.control.trajectory import Trajectory, TrajectoryError, make_continuous, resample
 
 BAKED_MARK = "hierneat_baked"
 _LEGACY = not (bpy.app.version >= (4, 4, 0))
@@ -30,28 +30,13 @@ def scene_fps(scene: bpy.types.Scene) -> float:
 
 
 def sample_frames(traj: Trajectory, frame_start: int, frame_end: int, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(scene frame numbers, trajectory sample positions)`` for the frames the trajectory covers."""
+    """``(scene frame numbers, their times in the trajectory (s))`` for the frames the trajectory covers."""
     if frame_end < frame_start:
         raise TrajectoryError(f"the frame range {frame_start}..{frame_end} is empty")
     frames = np.arange(frame_start, frame_end + 1, dtype=np.float64)
     pos = (frames - frame_start) * (traj.fps / fps)
     keep = pos <= traj.frame_count - 1 + 1e-9
-    return frames[keep], pos[keep]
-
-
-def _resample(values: np.ndarray, pos: np.ndarray, quaternion: bool) -> np.ndarray:
-    i0 = np.clip(np.floor(pos + 1e-9).astype(np.int64), 0, len(values) - 1)
-    i1 = np.minimum(i0 + 1, len(values) - 1)
-    t = (pos - i0)[:, None]
-    if np.all(t < 1e-9):
-        return values[i0]
-    a, b = values[i0], values[i1]
-    if quaternion:
-        b = np.where(np.sum(a * b, axis=1, keepdims=True) < 0, -b, b)
-    out = a * (1 - t) + b * t
-    if quaternion:
-        out /= np.linalg.norm(out, axis=1, keepdims=True)
-    return out
+    return frames[keep], (frames[keep] - frame_start) / fps
 
 
 def _fcurve_factory(obj: bpy.types.Object, action: bpy.types.Action):
@@ -136,7 +121,7 @@ def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_s
     pose = armature_obj.pose
     if traj.frame_count == 0:
         raise TrajectoryError("the trajectory has no frames")
-    frames, pos = sample_frames(traj, frame_start, frame_end, fps)
+    frames, times = sample_frames(traj, frame_start, frame_end, fps)
     if not len(frames):
         raise TrajectoryError("no frame of the scene range falls inside the trajectory")
 
@@ -153,7 +138,7 @@ def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_s
     root_bone = armature_obj.data.bones[traj.root_bone]
     world_to_arm = np.linalg.inv(np.array(armature_obj.matrix_world, dtype=np.float64)[:3, :3])
     rest = np.array(root_bone.matrix_local, dtype=np.float64)[:3, :3]
-    delta_arm = _resample(traj.root_translation, pos, False) @ world_to_arm.T
+    delta_arm = resample(traj.root_translation, traj.fps, times) @ world_to_arm.T
     # Local location: in the bone's rest frame; otherwise in its parent's (the armature's for a
     # top bone). Any parent of the root body is a merged bone and stays at rest. Row-wise rest.T @ d.
     if root_bone.use_local_location:
@@ -174,7 +159,7 @@ def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_s
     for k in range(3):
         _fill(new_fcurve(f'pose.bones["{_escape(root_name)}"].location', k, root_name), frames, location[:, k])
     for body in traj.bodies:
-        q = make_continuous(_resample(traj.rotations[body.bone], pos, True))
+        q = make_continuous(resample(traj.rotations[body.bone], traj.fps, times, quaternion=True))
         path = f'pose.bones["{_escape(body.bone)}"].rotation_quaternion'
         for k in range(4):
             _fill(new_fcurve(path, k, body.bone), frames, q[:, k])

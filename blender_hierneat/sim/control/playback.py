@@ -15,7 +15,7 @@ import numpy as np
 from .controller import Controller, build_network
 from ..physics.episodes import FAIL_FELL, FAIL_NAMES, EpisodeRunner
 from ..physics.tasks import PushSettings, ReachSettings, default_task, make_schedule
-from .trajectory import trajectory_from_states
+from .trajectory import resample, trajectory_from_states
 
 
 class ZeroNet:
@@ -185,7 +185,9 @@ def play(ctl: Controller, request: PlaybackRequest = PlaybackRequest(), *, worke
     xpos = rec["xpos"][:, 0, 1:1 + len(ctl.spec.bodies)]
     xquat = rec["xquat"][:, 0, 1:1 + len(ctl.spec.bodies)]
     fps = request.fps
-    xpos, xquat = resample(xpos, xquat, hz, fps)
+    # sample k (the state after control step k) is shown at k / hz: frame f at f / fps, frame 0 the first step
+    times = np.arange(max(1, int(math.floor(len(xpos) / hz * fps + 1e-9)))) / fps
+    xpos, xquat = resample(xpos, hz, times), resample(xquat, hz, times, quaternion=True)
     events = []
     for ev in sched.scaled(runner.scale).to_events(hz):     # the pushes and targets as applied to this rig
         frame = int(round(ev.pop("time") * fps))
@@ -194,27 +196,6 @@ def play(ctl: Controller, request: PlaybackRequest = PlaybackRequest(), *, worke
     traj = trajectory_from_states(ctl.spec, xpos, xquat, fps, events)
     return traj, res
 
-
-def resample(xpos: np.ndarray, xquat: np.ndarray, src_hz: float, fps: float):
-    """Body poses sampled at the control rate -> at ``fps`` (linear / normalised-lerp), (F, nbody, 3|4).
-
-    Sample k of the control-rate series is the state after control step k, time (k + 1) / src_hz;
-    frame f is at time f / fps (frame 0 = the rest pose's first control step)."""
-    K = len(xpos)
-    duration = K / src_hz
-    frames = max(1, int(math.floor(duration * fps + 1e-9)))
-    t_src = np.arange(K) / src_hz
-    t = np.arange(frames) / fps
-    i0 = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, K - 1)
-    i1 = np.clip(i0 + 1, 0, K - 1)
-    w = np.where(i1 > i0, (t - t_src[i0]) * src_hz, 0.0)[:, None, None]
-    pos = xpos[i0] * (1 - w) + xpos[i1] * w
-    q0, q1 = xquat[i0], xquat[i1].copy()
-    flip = np.sum(q0 * q1, axis=2, keepdims=True) < 0
-    q1 = np.where(flip, -q1, q1)
-    q = q0 * (1 - w) + q1 * w
-    q /= np.linalg.norm(q, axis=2, keepdims=True)
-    return pos, q
 
 
 def fall_time(ctl: Controller, result) -> Optional[float]:

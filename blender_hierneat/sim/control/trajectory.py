@@ -234,6 +234,29 @@ def _parse(data: Any) -> Trajectory:
                       rotations=rotations, events=events)
 
 
+# ------------------------------------------------------------------ resampling
+def resample(values: np.ndarray, src_hz: float, times: np.ndarray, *, quaternion: bool = False) -> np.ndarray:
+    """The one resampler (playback to the frame rate, bake to the scene's frames).
+
+    ``values`` ``(K, ...)``: sample k at time ``k / src_hz``; returns ``(len(times), ...)`` at
+    ``times`` (s), linear between neighbouring samples and held at the ends. ``quaternion``:
+    the last axis holds (w, x, y, z); the second of each pair is flipped onto the first's
+    hemisphere, and the blend normalised (nlerp)."""
+    values = np.asarray(values, float)
+    K = len(values)
+    t_src = np.arange(K) / src_hz
+    i0 = np.clip(np.searchsorted(t_src, times, side="right") - 1, 0, K - 1)
+    i1 = np.clip(i0 + 1, 0, K - 1)
+    w = np.where(i1 > i0, (times - t_src[i0]) * src_hz, 0.0).reshape((-1,) + (1,) * (values.ndim - 1))
+    a, b = values[i0], values[i1]
+    if quaternion:
+        b = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -b, b)
+    out = a * (1 - w) + b * w
+    if quaternion:
+        out /= np.linalg.norm(out, axis=-1, keepdims=True)
+    return out
+
+
 # ------------------------------------------------------------------ from MuJoCo
 def make_continuous(q: np.ndarray) -> np.ndarray:
     """Flip quaternions (F, 4) so each is on the hemisphere of the previous frame."""

@@ -105,7 +105,7 @@ def pip_command(python: str, python_version: str, folder: str, requirements: lis
 
 
 def _python_version(python: str) -> str:
-    from ..sim.training.jobs import interpreter_version
+    from ..sim.training.interpreter import interpreter_version
 
     try:
         return interpreter_version(python)
@@ -118,7 +118,7 @@ def pip_candidates() -> list:
     one of its version), then ``python3.x`` and ``python3`` on PATH."""
     import shutil
 
-    from ..sim.training.jobs import default_interpreter
+    from ..sim.training.interpreter import default_interpreter
 
     out = []
     for c in (default_interpreter(blender_binary=getattr(bpy.app, "binary_path", "") or ""),
@@ -258,7 +258,7 @@ def report(level: str, message: str) -> None:
 
 # ------------------------------------------------------------------ preferences
 def _default_interpreter() -> str:
-    from ..sim.training.jobs import default_interpreter
+    from ..sim.training.interpreter import default_interpreter
 
     return default_interpreter(blender_binary=getattr(bpy.app, "binary_path", "") or "")
 

@@ -116,3 +116,18 @@ def test_install_without_any_pip_says_what_to_do(tmp_path, monkeypatch):
 def test_report_prints_in_background_mode(capsys):
     deps.report("ERROR", "training failed: something")
     assert "Error: training failed: something" in capsys.readouterr().out
+
+
+def test_what_install_dependencies_needs_imports_without_numpy_mujoco_or_neat():
+    """Install Dependencies runs where none of them import (Debian's Blender): its helpers must not need them."""
+    import subprocess
+
+    code = ("import sys\n"
+            "for m in ('numpy', 'mujoco', 'neat'): sys.modules[m] = None\n"
+            "from blender_hierneat.sim.training import interpreter\n"
+            "print(interpreter.interpreter_version(sys.executable) == '%d.%d' % sys.version_info[:2])\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": ROOT})
+    assert out.returncode == 0 and out.stdout.strip() == "True", out.stderr[-2000:]
+    source = open(os.path.join(ROOT, "blender_hierneat", "ops", "deps.py"), encoding="utf-8").read()
+    assert "training.jobs" not in source and "import numpy" not in source

@@ -29,6 +29,15 @@ def _assert_registered(yes: bool) -> None:
         assert hasattr(bpy.types, f"HIERNEAT_OT_{op}") == yes, op
 
 
+def test_bpy_is_the_version_ci_asked_for():
+    """scripts/test.sh runs a subset of these tests a second time on bpy 4.2 (HIERNEAT_BPY_VERSION=4.2)."""
+    wanted = os.environ.get("HIERNEAT_BPY_VERSION")
+    if wanted:
+        assert "%d.%d" % bpy.app.version[:2] == wanted, bpy.app.version
+    manifest = open(os.path.join(ROOT, "blender_hierneat", "blender_manifest.toml"), encoding="utf-8").read()
+    assert 'blender_version_min = "4.2.0"' in manifest          # the oldest bpy CI tests
+
+
 def test_register_unregister_twice(addon):
     _assert_registered(True)
     for _ in range(2):

@@ -219,12 +219,21 @@ def network_size(genome, n_outputs: int) -> dict:
             "connections": sum(1 for c in genome.connections.values() if c.enabled)}
 
 
+def with_overrides(settings: dict, overrides: dict) -> dict:
+    """TrainSettings dict + overrides; the dict-valued settings (neat, module_neat, tasks) are merged key by key."""
+    out = dict(settings)
+    for k, v in overrides.items():
+        out[k] = {**out[k], **v} if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
 def study_seed(spec, base: TrainSettings, seed: int, arms: list, a, out_dir: str) -> dict:
     """All arms of one seed: hierarchy first (its time is the baseline's budget)."""
     result = {"seed": seed, "arms": {}}
     hier_budget = None
     for name, overrides in arms:
-        d = {**base.to_dict(), **overrides, "seed": seed}
+        d = with_overrides(base.to_dict(), overrides)
+        d["seed"] = seed
         is_baseline = name == "baseline"
         if is_baseline:
             d["baseline"] = True
@@ -406,7 +415,7 @@ def summary(raw: dict) -> dict:
     out = {}
     for name in raw["arms"]:
         runs = [s["arms"][name] for s in raw["seeds"] if name in s["arms"]]
-        hier = [s["arms"]["hierarchy"] for s in raw["seeds"] if name in s["arms"]]
+        hier = [s["arms"].get("hierarchy") for s in raw["seeds"] if name in s["arms"]]
 
         def at_time(r, t):   # final-task fitness of run r's last generation finished by wall time t
             ts = np.cumsum([g["seconds"] for g in r["generations"]])
@@ -421,7 +430,7 @@ def summary(raw: dict) -> dict:
             "run_wall_s": [r["wall_s"] for r in runs],
             "cpu_s": [r["generations"][-1]["cpu"] for r in runs],
             "final_task_end": [r["generations"][-1]["final_task"] for r in runs],
-            "final_task_at_hierarchy_end": [at_time(r, sum(g["seconds"] for g in h["generations"]))
+            "final_task_at_hierarchy_end": [at_time(r, sum(g["seconds"] for g in h["generations"])) if h else None
                                             for r, h in zip(runs, hier)],
             "final": [r["final"] for r in runs],
             "time_to_targets": tt,
@@ -632,6 +641,8 @@ def main(argv=None) -> int:
     ap.add_argument("--full", action="store_true", help="the default training budget (population 100, 30/50/80)")
     ap.add_argument("--arm", action="append", default=[], metavar="NAME=SETTINGS.json",
                     help="an extra hierarchical arm: the study's settings plus these overrides")
+    ap.add_argument("--arms-only", action="store_true",
+                    help="run only the --arm arms (merge with the main study's JSON by --from-json)")
     ap.add_argument("--score-episodes", type=int, default=3)
     ap.add_argument("--check-every", type=int, default=4)
     ap.add_argument("--check-trials", type=int, default=10)
@@ -653,14 +664,16 @@ def main(argv=None) -> int:
             base.population = a.population
             base.generations = parse_generations(a.generations)
         base.validate()
-        arms = [("hierarchy", {}), ("baseline", {})]
+        arms = [] if a.arms_only else [("hierarchy", {}), ("baseline", {})]
         arm_settings = {}
         for spec_arg in a.arm:
             name, _, file = spec_arg.partition("=")
             with open(file, encoding="utf-8") as fh:
                 arm_settings[name] = json.load(fh)
-            TrainSettings.from_dict({**base.to_dict(), **arm_settings[name]})   # fail early on a bad file
+            TrainSettings.from_dict(with_overrides(base.to_dict(), arm_settings[name]))   # fail early on a bad file
             arms.append((name, arm_settings[name]))
+        if not arms:
+            raise SystemExit("error: --arms-only needs at least one --arm NAME=SETTINGS.json")
         spec = RigSpec.load(find_rig())
         os.makedirs(a.runs_dir, exist_ok=True)
         gens = base.generations

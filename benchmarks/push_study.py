@@ -7,7 +7,7 @@
 Each variant trains a standing module on top of the shipped controller's posing
 module (frozen, the same for all), with its own settings (the default
 TrainSettings are not changed), then measures posing + standing on seeds no
-training used: survival over 10 s under 150 N x 0.2 s pushes every 2 s and
+training used (every variant runs its whole budget, no stop at the default target): survival over 10 s under 150 N x 0.2 s pushes every 2 s and
 under the default pushes (50-150 N x 0.1-0.2 s), ``--trials`` each, and PD
 alone for reference. Variants:
 
@@ -82,7 +82,8 @@ class CurriculumTrainer(Trainer):
 
 def train_variant(name: str, seed: int, a, shipped: Controller, out_dir: str) -> dict:
     base = TrainSettings(modules=["posing", "standing"], seed=seed, population=a.population,
-                         generations={"posing": 1, "standing": a.generations})
+                         generations={"posing": 1, "standing": a.generations},
+                         stop_at_targets=False)   # the whole budget: the default-push target is not the point here
     settings, curriculum = variant_settings(name, base)
     cls = CurriculumTrainer if curriculum else Trainer
     log = EventLog(os.path.join(out_dir, f"events_{name}_seed{seed}.jsonl"), progress=False)

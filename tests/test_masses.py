@@ -84,3 +84,23 @@ def test_a_one_armed_rig_gives_the_missing_arm_share_to_the_rest():
     assert seg.missing == ["left arm"] and "no left arm" in spec.notes
     assert spec.total_mass == pytest.approx(70.0)
     assert spec.body("thigh_l").mass == pytest.approx(70.0 * 0.100 / (1 - 0.050))
+
+
+def test_single_body_segments_get_winters_centre_of_mass():
+    """Thigh and shank 0.433 of their length from the proximal joint, upper arm 0.436: in the
+    RigSpec and in the compiled model; the default humanoid (explicit masses) keeps its colliders'."""
+    import mujoco
+
+    from blender_hierneat.sim.physics.mjcf import compile_model
+
+    spec = rig_variants.scaled(1.75)
+    m = compile_model(spec).model
+    for body, frac in (("thigh_l", 0.433), ("shin_r", 0.433), ("upper_arm_l", 0.436)):
+        b = spec.body(body)
+        assert b.com[1] == pytest.approx(frac * b.length, rel=1e-9)
+        ipos = m.body_ipos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)]
+        assert ipos == pytest.approx(b.com, abs=1e-9)
+    assert spec.body("forearm_l").com is None and spec.body("chest").com is None
+    assert RigSpec.from_json(spec.to_json()) == spec
+    ref = RigSpec.load(DEFAULT_RIG)
+    assert all(b.com is None for b in ref.bodies) and '"com"' not in ref.to_json()

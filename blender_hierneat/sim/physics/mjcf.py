@@ -223,6 +223,27 @@ def sole_points(spec: RigSpec, settings: Optional[SimSettings] = None) -> dict[s
     return out
 
 
+def _collider_inertia(c, mass: float) -> list[float]:
+    """The inertia (ixx iyy izz ixy ixz iyz, body frame, about the collider's centre) of a
+    uniform box or capsule collider of ``mass``: a body with a table centre of mass (Body.com)
+    keeps its shape's inertia, placed at that centre."""
+    from ..util.geometry import quat_to_mat
+
+    if c.type == "box":
+        a, b2, c2 = (2.0 * np.asarray(c.size, float)) ** 2
+        diag = mass / 12.0 * np.array([b2 + c2, a + c2, a + b2])
+    else:
+        r, h = c.size
+        v_cyl, v_sph = math.pi * r * r * 2 * h, 4.0 / 3.0 * math.pi * r ** 3
+        m_cyl, m_sph = mass * v_cyl / (v_cyl + v_sph), mass * v_sph / (v_cyl + v_sph)
+        axial = m_cyl * r * r / 2 + m_sph * 2 * r * r / 5
+        across = m_cyl * (r * r / 4 + (2 * h) ** 2 / 12) + m_sph * (2 * r * r / 5 + h * h + 0.75 * h * r)
+        diag = np.array([across, across, axial])
+    rot = quat_to_mat(c.quat)
+    full = rot @ np.diag(diag) @ rot.T
+    return [full[0, 0], full[1, 1], full[2, 2], full[0, 1], full[0, 2], full[1, 2]]
+
+
 def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_meshes: bool,
            exclude: Sequence[tuple[str, str]] = (), soles: Optional[dict] = None) -> str:
     roles = spec.roles
@@ -271,6 +292,8 @@ def _build(spec: RigSpec, settings: SimSettings, *, root_z_offset: float, with_m
             _sub(el, "joint", name=d.name, type="hinge", axis=d.axis, range=d.range,
                  armature=d.armature, damping=d.damping if d.damping else None,
                  stiffness=d.stiffness if d.stiffness else None, springref="0" if d.stiffness else None)
+        if b.com is not None:
+            _sub(el, "inertial", pos=b.com, mass=b.mass, fullinertia=_collider_inertia(b.colliders[0], b.mass))
         for i, c in enumerate(b.colliders):
             _sub(el, "geom", name=f"{b.name}_col{i}", class_="collider", type=c.type, size=c.size,
                  pos=c.pos, quat=c.quat, mass=b.mass / len(b.colliders),

@@ -21,6 +21,11 @@ shank      0.0465  shank 0.246 H); a leg of one body takes both (leg 0.1465)
 foot       0.0145  the foot, its toes and everything below
 ========== ======= ===================================================================
 
+A segment that is one body along its bone (thigh, shank, upper arm, forearm, hand) also gets
+Winter's centre of mass along the bone (``WINTER_COM``: thigh and shank 0.433 of the length from
+the proximal joint, upper arm 0.436, forearm 0.430, hand 0.506); other bodies keep their
+collider's centre.
+
 Within a segment, bodies share by collider volume (fingers in the hand, toes in the foot).
 A segment the rig does not have (a one-armed rig) leaves its share to the others
 (shares are renormalised). Masses by collider volume stay an option for creatures.
@@ -43,6 +48,8 @@ WINTER_SHARES = {
     # one body for two segments
     "forearm_hand": 0.022, "arm": 0.050, "leg": 0.1465,
 }
+# Winter's centre of mass along a segment, from its proximal joint (fraction of its length)
+WINTER_COM = {"upper_arm": 0.436, "forearm": 0.430, "hand": 0.506, "thigh": 0.433, "shank": 0.433}
 MASS_SOURCE = ("segment shares of body mass from Winter, Biomechanics and Motor Control of Human "
                "Movement (4th ed.), table 4.1, scaled to the total mass; within a segment by collider "
                "volume, the spine's chain by bone length")
@@ -211,6 +218,16 @@ def human_masses(seg: Segmentation, volumes: dict, lengths: dict, total: float) 
             for n in seg.spine_chain:
                 masses[n] = float(chain_mass * lengths[n] / chain_len)
     return masses
+
+
+def segment_com_fraction(seg: Segmentation, body: str) -> Optional[float]:
+    """Winter's centre-of-mass position along ``body``'s bone (fraction of its length from the
+    joint) when the body is its segment's only member and the segment has one; else None."""
+    segment = seg.segment[body]
+    kind = segment_kind(segment)
+    if kind not in WINTER_COM or sum(1 for s in seg.segment.values() if s == segment) != 1:
+        return None
+    return WINTER_COM[kind]
 
 
 def spec_segments(spec) -> Segmentation:

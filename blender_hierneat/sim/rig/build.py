@@ -20,7 +20,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from ..util.geometry import forward_kinematics, mat_to_quat, quat_to_mat
-from .anthropometry import MASS_MODELS, MASS_SOURCE, NotHumanoid, human_masses, human_segments
+from .anthropometry import (MASS_MODELS, MASS_SOURCE, NotHumanoid, human_masses, human_segments,
+                            segment_com_fraction)
 from .spec import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
 
 BOX_ROLES = ("left_foot", "right_foot", "left_toes", "right_toes")
@@ -326,6 +327,11 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
                 seg = human_segments([b.name for b in bones], [b.parent for b in bones],
                                      [b.pos for b in bones], [b.length for b in bones], roles)
                 share = human_masses(seg, share, {b.name: b.length for b in bones}, total_mass)
+                for b in free:        # Winter's centre along the bone; across it, the collider's
+                    frac = segment_com_fraction(seg, b.name)
+                    if frac is not None:
+                        c = b.colliders[0].pos
+                        b.com = (float(c[0]), float(frac * b.length), float(c[2]))
                 how = f"masses: {MASS_SOURCE}" + (f" (no {', '.join(seg.missing)})" if seg.missing else "")
             except NotHumanoid as exc:
                 how = f"masses by collider volume, not by the human table: {exc}"
@@ -342,11 +348,12 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
 
 def _held(spec: RigSpec, gravity: float) -> dict[str, tuple[float, np.ndarray, np.ndarray, np.ndarray, bool]]:
     """Per non-root body: (mass its joint holds, that mass's centre, joint position, body
-    rotation, on a foot's path) at rest, world frame. Centres of the bodies are their first
-    collider's centres (MuJoCo's, for one geom of uniform density)."""
+    rotation, on a foot's path) at rest, world frame. A body's centre is its ``com`` if given,
+    else its first collider's centre (MuJoCo's, for one geom of uniform density)."""
     xpos, xquat = forward_kinematics(spec.bodies)
     world = {b.name: (xpos[i], quat_to_mat(xquat[i])) for i, b in enumerate(spec.bodies)}
-    com = {b.name: world[b.name][0] + world[b.name][1] @ np.asarray(b.colliders[0].pos, float)
+    com = {b.name: world[b.name][0] + world[b.name][1] @ np.asarray(b.com if b.com is not None
+                                                                    else b.colliders[0].pos, float)
            for b in spec.bodies}
     mass = {b.name: b.mass for b in spec.bodies}
     parent = {b.name: b.parent for b in spec.bodies}

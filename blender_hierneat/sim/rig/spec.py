@@ -104,6 +104,7 @@ class Body:
     dofs: list[Dof] = field(default_factory=list)
     colliders: list[Collider] = field(default_factory=list)
     mesh: Optional[Mesh] = None
+    com: Optional[tuple[float, float, float]] = None   # centre of mass in the body frame; None: the collider's
 
 
 @dataclass
@@ -169,6 +170,9 @@ class RigSpec:
         d = asdict(self)
         if not d["merged_bones"]:
             del d["merged_bones"]          # rigs that were not read from an armature keep their old form
+        for b in d["bodies"]:
+            if b["com"] is None:
+                del b["com"]               # likewise a body whose centre of mass is its collider's
         return {"format": RIG_FORMAT, **d}
 
     def to_json(self, indent: Optional[int] = None, digits: Optional[int] = None) -> str:
@@ -354,6 +358,7 @@ def _parse_body(b: Any, index: int) -> Body:
         dofs=[_parse_dof(d, name, i) for i, d in enumerate(dofs)],
         colliders=[_parse_collider(c, name, i) for i, c in enumerate(colliders)],
         mesh=_parse_mesh(b.get("mesh"), name),
+        com=None if b.get("com") is None else _vec(b["com"], 3, "com", name),
     )
 
 

@@ -3,7 +3,8 @@
 Commands: ``mjcf`` (rig -> MuJoCo XML), ``simulate`` (the rest-pose humanoid
 held by PD alone), ``report`` (the export report of a rig), ``check-rig`` (its PD-alone check:
 what stands, what fails first and why), ``train``, ``evaluate``, ``play``, ``plot``, ``bench``,
-``bench-raw`` (MuJoCo throughput on the model), ``demo`` (the main job).
+``bench-raw`` (MuJoCo throughput on the model), ``bench-train`` (time to the behaviour
+targets over seeds), ``demo`` (the main job).
 """
 
 from __future__ import annotations
@@ -353,6 +354,24 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_bench_train(args) -> int:
+    from .bench.training import run_bench_train
+    from .training.jobs import train_request
+
+    spec = _load_rig(args.rig)
+    settings = train_request(settings_path=args.settings or "").train_settings()
+    seeds = list(range(args.first_seed, args.first_seed + args.seeds))
+    if args.out_dir:
+        os.makedirs(args.out_dir, exist_ok=True)
+    result = run_bench_train(spec, seeds, workers=args.workers, out=sys.stdout, out_dir=args.out_dir,
+                             settings=settings)
+    print(f"median over {len(seeds)} seeds: {result['seconds_to_targets']:.0f} s wall to the targets "
+          f"({result['targets_met']}/{result['runs']} seeds met all), {result['simulated_seconds']:.0f} s simulated, "
+          f"raw rollout of the same steps {result['raw_rollout_s']:.0f} s (x{result['over_raw_rollout']:.2f})")
+    print(json.dumps(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="python -m blender_hierneat.sim",
                                  description="blender_hierneat simulation, evolution and playback")
@@ -455,6 +474,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trials", type=_positive_int, default=20)
     p.add_argument("--no-baseline", action="store_true", help="skip the baseline run")
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("bench-train", help="train the default hierarchy for N seeds: time to the behaviour targets")
+    p.add_argument("--rig")
+    p.add_argument("--seeds", type=_positive_int, default=3, help="how many seeds (default 3)")
+    p.add_argument("--first-seed", type=_seed_arg, default=1)
+    p.add_argument("--workers", type=int, default=0, help="simulation threads (0: all cores)")
+    p.add_argument("--out-dir", help="write each seed's job events and controller here")
+    p.add_argument("--settings", help="JSON file of TrainSettings overrides (default: the default hierarchy)")
+    p.set_defaults(func=cmd_bench_train)
 
     p = sub.add_parser("bench-raw", help="MuJoCo's raw throughput on the model")
     p.add_argument("--rig")

@@ -78,6 +78,7 @@ class EpisodeRunner:
         self.substeps = cm.settings.substeps
         self.control_hz = cm.settings.control_hz
         self.scale = task_scale(cm.spec)     # reach distances and push forces for this rig's size
+        self.physics_steps = 0      # physics steps stepped so far, over all episodes (for benchmarks)
 
     def rest_hand_rel(self, task: TaskSettings) -> np.ndarray:
         """Hand minus right shoulder (world, m) in the task's target pose: where "return" goes."""
@@ -192,6 +193,7 @@ class EpisodeRunner:
             ids = np.flatnonzero(alive)
             if len(ids) == 0:
                 break
+            self.physics_steps += len(ids) * self.substeps
             try:
                 b.step(ids=ids, nstep=self.substeps)
             except mujoco.batch.SimulationError as exc:

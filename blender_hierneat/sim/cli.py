@@ -79,9 +79,37 @@ def cmd_bench_raw(args) -> int:
 
 QUICK_BUDGET = {"population": 40, "generations": {"posing": 6, "standing": 6, "reaching": 6}}
 
+# evaluation figure -> (target key, "min" or "max", label) for the main job's summary
+_TARGET_FIGURES = (("posing_rms_rad", "posing", "max", "posing RMS {:.3f} rad"),
+                   ("standing_survival", "standing", "min", "standing {:.0%} under pushes"),
+                   ("reach_error_m", "reaching", "max", "reach error {:.3f} m"))
+
+
+def _targets_summary(figures: dict) -> tuple[int, str]:
+    """(how many of the three behaviour targets the figures meet, one line naming each)."""
+    from .control.playback import DEFAULT_TARGETS
+
+    met, parts = 0, []
+    for key, module, kind, label in _TARGET_FIGURES:
+        v, t = figures.get(key), DEFAULT_TARGETS[key]
+        ok = v is not None and (v <= t if kind == "max" else v >= t)
+        if key == "standing_survival":
+            ok = ok and v > figures.get("pd_only_standing_survival", -1.0)
+        if key == "reach_error_m":
+            ok = ok and figures.get("reach_falls", 1) <= DEFAULT_TARGETS["reach_falls"]
+        met += ok
+        text = label.format(v) if v is not None else "n/a"
+        if key == "standing_survival" and "pd_only_standing_survival" in figures:
+            text += f", PD alone {figures['pd_only_standing_survival']:.0%}"
+        parts.append(f"{module} {'met' if ok else 'MISSED'} ({text})")
+    return met, "; ".join(parts)
+
 
 def cmd_demo(args) -> int:
-    """The main job on a rig: model, rest-pose check, train (hierarchical and baseline), evaluate, plot."""
+    """The main job on a rig: model, rest-pose check, train the hierarchy to its targets, the baseline
+    for the same wall time, evaluate both, plot both."""
+    import time
+
     from .control.controller import Controller
     from .training.events import EventLog
     from .physics.mjcf import SimSettings, build_mjcf, compile_model
@@ -104,7 +132,7 @@ def cmd_demo(args) -> int:
           f"COM drift {stand['max_com_drift_m']} m, warnings {stand['warnings'] or 'none'}")
 
     budget = QUICK_BUDGET if args.budget == "quick" else {}
-    paths = {}
+    paths, walls = {}, {}
     for label, baseline in (("hierarchical", False), ("baseline", True)):
         if baseline and args.no_baseline:
             continue
@@ -113,23 +141,45 @@ def cmd_demo(args) -> int:
         if os.path.exists(events_path):
             os.unlink(events_path)
         ctl_path = os.path.join(out, f"controller_{label}.json")
-        t0 = __import__("time").monotonic()
+        t0 = time.monotonic()
         events = EventLog(events_path, progress=None)
-        outcome, ctl = Trainer(spec, settings, workers=args.workers, events=events).run_job(ctl_path)
+        # the baseline gets the hierarchy's wall time (its generation cap is the sum of the modules')
+        limit = walls.get("hierarchical") if baseline else None
+        outcome, ctl = Trainer(spec, settings, workers=args.workers, events=events,
+                               time_limit_s=limit).run_job(ctl_path)
         events.close()
         if outcome != "done":
-            print(f"\n[3] {label} training cancelled", file=sys.stderr)
+            print(f"
+[3] {label} training cancelled", file=sys.stderr)
             return 130
+        walls[label] = time.monotonic() - t0
         paths[label] = (ctl_path, events_path)
-        print(f"\n[3] trained {label} ({', '.join(ctl.module_names())}) in "
-              f"{__import__('time').monotonic() - t0:.0f} s: {ctl_path}")
-    ctl = Controller.load(paths["hierarchical"][0])
-    figures = evaluate_controller(ctl, trials=args.trials, workers=args.workers)
-    atomic_write_text(os.path.join(out, "evaluate.json"), json.dumps(figures, indent=1) + "\n")
-    print(f"[4] evaluate ({args.trials} trials, unseen seeds): {json.dumps(figures)}")
+        print(f"\n[3] trained {label} ({', '.join(ctl.module_names())}) in {walls[label]:.0f} s"
+              f"{' (the hierarchy' + chr(39) + 's wall time)' if baseline else ''}: {ctl_path}")
+    figures, summary = {}, {}
+    for label, (ctl_path, _) in paths.items():
+        figures[label] = evaluate_controller(Controller.load(ctl_path), trials=args.trials, workers=args.workers)
+        summary[label] = _targets_summary(figures[label])
+    atomic_write_text(os.path.join(out, "evaluate.json"), json.dumps(figures["hierarchical"], indent=1) + "\n")
+    if "baseline" in figures:
+        atomic_write_text(os.path.join(out, "evaluate_baseline.json"), json.dumps(figures["baseline"], indent=1) + "\n")
+    for label in figures:
+        print(f"[4] evaluate {label} ({args.trials} trials, unseen seeds): {summary[label][0]}/3 targets: "
+              f"{summary[label][1]}")
+    h = summary["hierarchical"][0]
+    if "baseline" in summary:
+        b = summary["baseline"][0]
+        verdict = (f"hierarchy ahead: {h}/3 targets vs baseline {b}/3 in the same wall time" if h > b else
+                   f"hierarchy NOT ahead: {h}/3 targets vs baseline {b}/3 in the same wall time")
+    else:
+        verdict = f"hierarchy: {h}/3 targets (no baseline run)"
+    if h < 3:
+        print(f"[4] the hierarchy missed {3 - h} target(s): {summary['hierarchical'][1]}")
     png = plot_runs([p[1] for p in paths.values()], os.path.join(out, "fitness.png"),
-                    title=f"{spec.name}: hierarchical vs baseline ({args.budget} budget)")
-    print(f"[5] fitness plot: {png}")
+                    title=f"{spec.name}: hierarchical vs baseline ({args.budget} budget)",
+                    note=f"{verdict}. Hierarchical: {summary['hierarchical'][1]}."
+                         + (f" Baseline: {summary['baseline'][1]}." if "baseline" in summary else ""))
+    print(f"[5] fitness plot: {png} ({verdict})")
     return 0
 
 
@@ -467,8 +517,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the main job on a rig: model -> checks (-> train -> evaluate -> plot)")
     p.add_argument("--rig")
     p.add_argument("--out", default="out", help="output folder")
-    p.add_argument("--budget", choices=("quick", "full"), default="quick",
-                   help="quick: a few minutes; full: the budget of the shipped controller")
+    p.add_argument("--budget", choices=("quick", "full"), default="full",
+                   help="full: the default training (each module to its behaviour target, its budget a cap), "
+                        "as the shipped controller; quick: a toy budget (population 40, 6 generations a module)")
     p.add_argument("--seed", type=_seed_arg, default=1)
     p.add_argument("--workers", type=int, default=0)
     p.add_argument("--trials", type=_positive_int, default=20)

@@ -95,8 +95,9 @@ class JobReporter(BaseReporter):
         t0 = self._generation_t0
         self.log.emit("generation", **fields, seconds=round(time.monotonic() - t0, 3) if t0 else 0.0, **row)
 
-    def target_checked(self, module: str, generation: int, check: dict) -> None:
-        self.log.emit("target_check", module=module, generation=generation, **check)
+    def target_checked(self, module: str, generation: int, check: dict, seconds: float = 0.0) -> None:
+        """``seconds``: choosing the module's genome and validating it (training time, plotted)."""
+        self.log.emit("target_check", module=module, generation=generation, seconds=round(seconds, 3), **check)
 
     def checkpoint_written(self, path: str, module: str) -> None:
         self.log.emit("checkpoint", path=path, module=module)

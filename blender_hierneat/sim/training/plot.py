@@ -3,7 +3,8 @@
 Each run's ``generation`` events give the best fitness of the module being
 evolved; it is drawn as a fraction of that task's perfect fitness, against
 generations and against training time (the running sum of the generations'
-own ``seconds``, so a paused or queued job is not charged for the wait), so a
+own ``seconds`` and the target checks' ``seconds``, so a paused or queued job is
+not charged for the wait), so a
 hierarchical run (posing, then standing, then reaching) and a baseline run (the
 final task from scratch) share axes. Module boundaries are marked.
 """
@@ -25,6 +26,8 @@ def series(path: str) -> dict:
     for ev in iter_events(path):
         if ev["type"] == "start":
             out["label"] = "baseline" if ev.get("baseline") else "hierarchical"
+        if ev["type"] == "target_check":     # choosing and validating a module's genome is training time
+            spent += float(ev.get("seconds", 0.0))
         if ev["type"] != "generation":
             continue
         if last_module is not None and ev["module"] != last_module:
@@ -42,8 +45,12 @@ def series(path: str) -> dict:
     return out
 
 
-def plot_runs(event_files: Sequence[str], out_png: str, title: str = "Evolutionary progress") -> str:
-    """Write a PNG with two panels (fitness vs generation, vs wall time); returns its path."""
+def plot_runs(event_files: Sequence[str], out_png: str, title: str = "Evolutionary progress",
+              note: str = "") -> str:
+    """Write a PNG with two panels (fitness vs generation, vs wall time); returns its path.
+    ``note``: a line (wrapped) under the panels, e.g. which run met which behaviour targets."""
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,12 +70,16 @@ def plot_runs(event_files: Sequence[str], out_png: str, title: str = "Evolutiona
                 ax.axvline(bd[b], color=c, alpha=0.3, linewidth=0.8)
                 ax.text(bd[b], 1.01, bd[2], color=c, fontsize=7, rotation=90, va="bottom")
     axes[0].set_xlabel("generation (all modules)")
-    axes[1].set_xlabel("training time (s, sum of generation times)")
+    axes[1].set_xlabel("training time (s, sum of generation and target-check times)")
     axes[0].set_ylabel("best fitness / perfect fitness of the module's task")
     axes[0].set_ylim(0, 1.1)
     axes[0].legend(fontsize=8, loc="lower right")
     fig.suptitle(title)
-    fig.tight_layout()
+    if note:
+        fig.text(0.01, 0.01, "\n".join(textwrap.wrap(note, 150)), fontsize=8, va="bottom")
+        fig.tight_layout(rect=(0, 0.09, 1, 1))
+    else:
+        fig.tight_layout()
     folder = os.path.dirname(os.path.abspath(out_png))
     os.makedirs(folder, exist_ok=True)
     tmp = os.path.join(folder, f".{os.path.basename(out_png)}.{os.getpid()}.tmp.png")

@@ -75,7 +75,7 @@ class TrainSettings:
     # episodes whose seeds no selection uses; the module stops as soon as it meets its target.
     stop_at_targets: bool = True
     check_every: int = 5
-    validation_trials: int = 20
+    validation_trials: int = 40      # 20 judged 18/20 pushed survivals "met": too wide a margin of error
     targets: dict = field(default_factory=dict)     # overrides of playback.DEFAULT_TARGETS
 
     def validate(self) -> None:

@@ -84,7 +84,7 @@ class Trainer:
 
     def __init__(self, spec: RigSpec, settings: TrainSettings, *, workers: int = 0,
                  events: Optional[EventLog] = None, checkpoint_dir: Optional[str] = None,
-                 sim: Optional[SimSettings] = None, evaluator=None):
+                 sim: Optional[SimSettings] = None, evaluator=None, time_limit_s: Optional[float] = None):
         settings.validate()
         self.spec = spec
         self.settings = settings
@@ -103,6 +103,9 @@ class Trainer:
         # with evaluate(frozen_modules, genomes, task, seeds) -> fitness per genome, which must
         # give the same values as local_fitness (e.g. the Ray backend).
         self.evaluator = evaluator
+        # Wall-time cap of a run (the main job gives the baseline the hierarchy's time). A stage
+        # reaching it stops as at its generation cap; a run stopped by the clock is not reproducible.
+        self.time_limit_s = time_limit_s
         self.frozen: list[Module] = []
         self.cancel_requested = threading.Event()
         self.stage_index = 0
@@ -144,6 +147,7 @@ class Trainer:
     def run(self) -> Controller:
         s = self.settings
         stages = s.stages()
+        started = time.monotonic()
         if self.evolution is None and self.stage_index == 0:
             self.reporter.job_started(modules=[m for m, _ in stages], baseline=s.baseline, seed=s.seed,
                                       population=s.population, rig=self.spec.name)
@@ -164,15 +168,17 @@ class Trainer:
                 if self.cancel_requested.is_set():
                     raise Cancelled()
                 gen = self.evolution.generation
-                at_cap = gen >= generations
+                at_cap = gen >= generations or (self.time_limit_s is not None and gen > 0
+                                                and time.monotonic() - started >= self.time_limit_s)
                 # checked before the next generation runs, from state a checkpoint holds, so a
                 # resumed run makes the same checks (and stops at the same generation)
                 if at_cap or (s.stop_at_targets and gen > 0 and gen % s.check_every == 0):
+                    t0 = time.monotonic()
                     best = self.choose_final(stage, task)
                     check = self.check_target(stage, best) if s.stop_at_targets else None
                     if check is not None:
                         best.history[-1] = {**best.history[-1], "target_check": check}
-                        self.reporter.target_checked(stage, gen, check)
+                        self.reporter.target_checked(stage, gen, check, seconds=time.monotonic() - t0)
                     if at_cap or check["met"]:
                         break
                 stats = self.evolution.run_generation(fit)

@@ -1,0 +1,43 @@
+"""bench-train's bookkeeping on a tiny budget (the figures themselves come from the benchmark, not a test)."""
+
+import json
+
+import pytest
+
+from blender_hierneat.sim.bench.training import run_bench_train
+from blender_hierneat.sim.rig.spec import RigSpec
+from blender_hierneat.sim.training.settings import TrainSettings
+from conftest import DEFAULT_RIG
+
+
+def test_bench_train_reports_each_seed_and_module_and_writes_their_files(tmp_path, capsys):
+    import sys
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    settings = TrainSettings(modules=["posing"], population=8, generations={"posing": 2}, validation_trials=2,
+                             final_candidates=1, final_episodes=1, check_every=1, targets={"posing_rms_rad": 0.5})
+    r = run_bench_train(spec, [3, 4], workers=1, settings=settings, out=sys.stdout, out_dir=str(tmp_path))
+    assert r["runs"] == 2 and r["targets_met"] == 2
+    for run in r["per_seed"]:
+        (posing,) = run["modules"]
+        assert posing["module"] == "posing" and posing["target_met"] and posing["generations"] == 1
+        # at most 8 genomes x 3 s of posing (a failed one stops early), the choice (1 x 1 episode),
+        # and the 2 validation episodes (full length: the posing figure is taken at the end)
+        assert 2 * 600 < posing["physics_steps"] <= (8 + 1 + 2) * 600
+        assert posing["simulated_s"] == round(posing["physics_steps"] * 0.005, 1)
+        assert run["raw_rollout_s"] > 0
+        assert run["over_raw_rollout"] == pytest.approx(run["wall_s"] / run["raw_rollout_s"], rel=0.02)
+        assert (tmp_path / f"controller_seed{run['seed']}.json").exists()
+    lines = capsys.readouterr().out.splitlines()
+    assert [l.split(":")[0] for l in lines if l.startswith("seed ")] == ["seed 3", "seed 4"]
+    json.dumps(r)   # one JSON line's worth
+
+
+def test_the_baseline_clock_stops_a_run_as_its_cap_does():
+    from blender_hierneat.sim.training.trainer import Trainer
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    s = TrainSettings(modules=["posing"], population=8, generations={"posing": 5}, stop_at_targets=False,
+                      final_candidates=1, final_episodes=1)
+    ctl = Trainer(spec, s, workers=1, time_limit_s=0.0).run()
+    assert len(ctl.modules[0].history) == 1      # one generation, then the clock

@@ -149,8 +149,7 @@ def cmd_demo(args) -> int:
                                time_limit_s=limit).run_job(ctl_path)
         events.close()
         if outcome != "done":
-            print(f"
-[3] {label} training cancelled", file=sys.stderr)
+            print(f"\n[3] {label} training cancelled", file=sys.stderr)
             return 130
         walls[label] = time.monotonic() - t0
         paths[label] = (ctl_path, events_path)

@@ -83,21 +83,30 @@ def reaching_figures(runner: EpisodeRunner, net, task, seeds: Sequence[int], *, 
             "falls": int(np.sum(res.failure == FAIL_FELL))}
 
 
-def target_met(task_name: str, figures: dict, targets: Optional[dict] = None) -> bool:
+def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *, trials: Optional[int] = None,
+               margin_se: float = 0.0) -> bool:
     """Whether ``figures`` meet the behaviour target of a module with task ``task_name``.
 
     posing: posing_rms_rad <= target. standing: standing_survival >= target and above PD alone.
     reaching: reach_error_m <= target and reach_falls <= target, and (if measured) the whole
-    hierarchy still stands (standing_survival >= target): reaching must not undo standing."""
+    hierarchy still stands (standing_survival >= target): reaching must not undo standing.
+    ``margin_se`` (with ``trials``): a survival must clear its target by that many binomial standard
+    errors, sqrt(p (1 - p) / trials), so that a controller judged on a few episodes does not pass
+    by luck (1.0 with 40 trials: 38/40 passes 0.9, 37/40 does not)."""
     t = {**DEFAULT_TARGETS, **(targets or {})}
+
+    def survives(p: float) -> bool:
+        se = math.sqrt(p * (1.0 - p) / trials) if trials else 0.0
+        return p - margin_se * se >= t["standing_survival"]
+
     if task_name == "posing":
         return figures["posing_rms_rad"] <= t["posing_rms_rad"]
     if task_name == "standing":
-        return (figures["standing_survival"] >= t["standing_survival"]
+        return (survives(figures["standing_survival"])
                 and figures["standing_survival"] > figures.get("pd_only_standing_survival", -1.0))
     if task_name == "reaching":
         err = figures["reach_error_m"]
-        stands = figures.get("standing_survival", 1.0) >= t["standing_survival"]
+        stands = survives(figures.get("standing_survival", 1.0))
         return err is not None and err <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"] and stands
     raise ValueError(f"no behaviour target for task {task_name!r}")
 

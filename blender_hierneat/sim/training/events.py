@@ -127,8 +127,11 @@ def target_line(ev: dict) -> str:
     figs, target = ev.get("figures") or {}, ev.get("target") or {}
     parts = []
     for k, v in target.items():
+        if k == "margin_se":
+            continue
         op = ">=" if k == "standing_survival" else "<="
-        parts.append(f"{k} {figs.get(k)} {op} {v}")
+        spare = f" + {target['margin_se']:g} s.e." if k == "standing_survival" and target.get("margin_se") else ""
+        parts.append(f"{k} {figs.get(k)} {op} {v}{spare}")
     if "standing_survival" in target and "pd_only_standing_survival" in figs:
         parts.append(f"PD alone {figs['pd_only_standing_survival']}")
     verdict = "target met at generation" if ev.get("target_met") else "target NOT met in"

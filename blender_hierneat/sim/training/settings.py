@@ -75,7 +75,11 @@ class TrainSettings:
     # episodes whose seeds no selection uses; the module stops as soon as it meets its target.
     stop_at_targets: bool = True
     check_every: int = 5
-    validation_trials: int = 40      # 20 judged 18/20 pushed survivals "met": too wide a margin of error
+    validation_trials: int = 40
+    # a survival must clear its target by this many binomial standard errors on the validation
+    # trials (measured: at 0 standing "met" 0.9 = 36/40 at generation 5, a controller that then
+    # passes 90 % on another 20 episodes only about 2 times in 3)
+    target_margin_se: float = 1.0
     targets: dict = field(default_factory=dict)     # overrides of playback.DEFAULT_TARGETS
 
     def validate(self) -> None:
@@ -99,6 +103,9 @@ class TrainSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        m = self.target_margin_se
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not math.isfinite(m) or m < 0:
+            raise ValueError(f"target_margin_se must be a number >= 0, got {m!r}")
         if not isinstance(self.stop_at_targets, bool):
             raise ValueError(f"stop_at_targets must be true or false, got {self.stop_at_targets!r}")
         unknown = sorted(set(self.targets) - set(DEFAULT_TARGETS))

@@ -250,11 +250,12 @@ class Trainer:
             stand_seeds = [derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
             figures = standing_figures(self.runner, net, stand_task, stand_seeds, pd_baseline=False)
             figures["pd_only_standing_survival"] = self._pd_only_survival(stand_task, stand_seeds)
-            target = {"standing_survival": targets["standing_survival"]}
+            target = {"standing_survival": targets["standing_survival"], "margin_se": s.target_margin_se}
             if task.name == "reaching":
                 figures.update(reaching_figures(self.runner, net, task, seeds))
                 target.update(reach_error_m=targets["reach_error_m"], reach_falls=targets["reach_falls"])
-        return {"met": bool(target_met(task.name, figures, targets)), "figures": figures, "target": target,
+        met = target_met(task.name, figures, targets, trials=n, margin_se=s.target_margin_se)
+        return {"met": bool(met), "figures": figures, "target": target,
                 "generations_run": self.evolution.generation}
 
     def _pd_only_survival(self, task: TaskSettings, seeds: Sequence[int]) -> float:

@@ -28,8 +28,8 @@ pytest.importorskip("ray", reason='ray is not installed (pip install -e ".[clust
 
 RAY = os.path.join(os.path.dirname(sys.executable), "ray")
 SETTINGS = {"final_candidates": 1, "final_episodes": 1, "stop_at_targets": False,
-            "tasks": {"posing": {"seconds": 1.0}}}
-TRAIN = ["-m", "blender_hierneat.sim", "train", "--modules", "posing", "--population", "8", "--generations", "3",
+            "tasks": {"posing": {"seconds": 2.0}}}
+TRAIN = ["-m", "blender_hierneat.sim", "train", "--modules", "posing", "--population", "8", "--generations", "4",
          "--seed", "5", "--workers", "2", "--quiet"]
 
 
@@ -171,8 +171,7 @@ def test_two_node_cluster_same_bytes_and_a_lost_node_loses_no_generation(two_nod
         node = _netns_pids(two_nodes["ns"])
         comms = {_run("ps", "-o", "comm=", "-p", str(p)).stdout.strip() for p in node}
         assert any("_Worker" in c for c in comms), comms         # an actor of ours runs on the worker node
-        time.sleep(0.2)                                           # generation 1 is being evaluated
-        _kill(node)                                               # the whole worker node dies
+        _kill(node)                       # the whole worker node dies, as generation 1 starts on it
         killed_during = [e["generation"] for e in read_events(str(events))[0] if e["type"] == "generation"]
         _, ray_err = ray_run.communicate(timeout=180)
         _, local_err = local.communicate(timeout=180)
@@ -185,7 +184,7 @@ def test_two_node_cluster_same_bytes_and_a_lost_node_loses_no_generation(two_nod
     assert ray_run.returncode == 0, ray_err[-3000:]
     assert "ray backend: 2 workers" in ray_err
     assert "re-run on another worker after a worker was lost" in ray_err, ray_err[-2000:]
-    assert killed_during and killed_during[-1] < 2                # it was killed before the last generation
+    assert killed_during and killed_during[-1] < 3                # it was killed before the last generation
     gens = [e["generation"] for e in read_events(str(events))[0] if e["type"] == "generation"]
-    assert gens == [0, 1, 2]                                      # every generation completed, once
+    assert gens == [0, 1, 2, 3]                                   # every generation completed, once
     assert (tmp_path / "r.json").read_bytes() == (tmp_path / "l.json").read_bytes()

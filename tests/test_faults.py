@@ -1,7 +1,8 @@
 """Fault scenarios of training (the panel's job path, :mod:`blender_hierneat.sim.training.jobs`, and
 the CLI): a worker killed mid-generation and resumed, a full disk while writing a checkpoint, the job
 events or the controller, the job folder deleted while training, cancel during the first generation,
-a corrupted checkpoint on resume. (Blender killed: tests/ops/test_faults_blender.py.)"""
+a corrupted checkpoint on resume. (Blender killed: tests/ops/test_ops_train.py::test_no_worker_outlives_blender,
+the worker gone within 5 s.)"""
 
 import errno
 import json
@@ -173,6 +174,21 @@ def _fill(folder):
                 assert exc.errno == errno.ENOSPC
 
 
+def _main(argv):
+    """cli.main in this process, with pytest's SIGTERM/SIGINT handlers put back afterwards."""
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        return cli.main(argv)
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+
+
+def _free(disk):
+    for name in ("filler", "filler2"):
+        os.unlink(disk / name)
+
+
 def _train_in_process(argv, fill_after_checkpoints, fill_at):
     """cli.main(argv) in this process; after ``fill_after_checkpoints`` checkpoints the disk at
     ``fill_at`` is filled. Returns (exit code, stderr lines)."""
@@ -188,14 +204,11 @@ def _train_in_process(argv, fill_after_checkpoints, fill_at):
             _fill(fill_at)
         return path
 
-    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     trainer_mod.Trainer.save_checkpoint = save_and_fill
     try:
-        return cli.main(argv)
+        return _main(argv)
     finally:
         trainer_mod.Trainer.save_checkpoint = real
-        for s, h in handlers.items():
-            signal.signal(s, h)
 
 
 @pytest.mark.parametrize("where", ["checkpoint", "events"])
@@ -233,14 +246,8 @@ def test_disk_full_while_writing_a_checkpoint_or_events_keeps_the_previous_check
     assert [p.name for p in ck.iterdir()] == ["checkpoint.json"]            # no temp file left behind
     assert not (tmp_path / "c.json").exists()
     # space again: the same command resumes from that checkpoint and finishes
-    for name in ("filler", "filler2"):
-        os.unlink(small_disk / name)
-    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        assert cli.main(argv) == 0
-    finally:
-        for s, h in handlers.items():
-            signal.signal(s, h)
+    _free(small_disk)
+    assert _main(argv) == 0
     assert len(json.loads((tmp_path / "c.json").read_text())["modules"][0]["history"]) == 5
 
 
@@ -257,14 +264,8 @@ def test_disk_full_while_writing_the_controller(tmp_path, small_disk, settings_f
     assert err[0] == (f"error: cannot write controller {out}: No space left on device; the checkpoint in "
                       f"{tmp_path / 'ck'} is kept: run the same command again to finish")
     assert not out.exists() and sorted(p.name for p in small_disk.iterdir()) == ["filler", "filler2"]
-    for name in ("filler", "filler2"):
-        os.unlink(small_disk / name)
-    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        assert cli.main(argv) == 0
-    finally:
-        for s, h in handlers.items():
-            signal.signal(s, h)
+    _free(small_disk)
+    assert _main(argv) == 0
     assert out.read_bytes() == straight
 
 
@@ -303,14 +304,11 @@ def test_disk_full_without_root_low_level_write_fails(tmp_path, settings_file, c
     ck = tmp_path / "ck"
     argv = ["train", "--modules", "posing", "--population", "8", "--generations", "3", "--workers", "1",
             "--settings", settings_file, "--resume", str(ck), "--quiet", "--out", str(tmp_path / "c.json")]
-    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     monkeypatch.setattr(builtins, "open", fake_open)
     try:
-        code = cli.main(argv)
+        code = _main(argv)
     finally:
         monkeypatch.undo()
-        for s, h in handlers.items():
-            signal.signal(s, h)
     err = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
     assert code == 2 and err == [f"error: cannot write checkpoint {ck / 'checkpoint.json'}: No space left on "
                                  f"device (the previous checkpoint is kept)"]

@@ -201,14 +201,19 @@ def _seed_arg(text: str) -> int:
     return v
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text, 10)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {v}")
-    return v
+def _at_least(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text, 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if v < minimum:
+            raise argparse.ArgumentTypeError(f"expected a number >= {minimum}, got {v}")
+        return v
+    return parse
+
+
+_positive_int = _at_least(1)
 
 
 def _positive_float(text: str) -> float:
@@ -422,8 +427,9 @@ def cmd_bench_train(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="python -m blender_hierneat.sim",
-                                 description="blender_hierneat simulation, evolution and playback")
+    from .training.settings import MIN_POPULATION
+
+    ap = _Parser(prog="python -m blender_hierneat.sim", description="blender_hierneat simulation, evolution and playback")
     sub = ap.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("mjcf", help="write the MuJoCo model (MJCF XML) of a rig")
@@ -458,9 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baseline", action=argparse.BooleanOptionalAction, default=None,
                    help="evolve the last module's task from scratch in one network (default: hierarchical)")
     p.add_argument("--seed", type=_seed_arg, help="default 1")
-    p.add_argument("--population", type=_positive_int, help="default 100")
+    p.add_argument("--population", type=_at_least(MIN_POPULATION), help="default 100")
     p.add_argument("--generations", type=_positive_int, help="generations per module (default: posing 30, standing 50, reaching 80)")
-    p.add_argument("--workers", type=int, default=0,
+    p.add_argument("--workers", type=_at_least(0), default=0,
                    help="simulation threads (0: all cores); with --backend ray: Ray actors (0: one per cluster CPU)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="evaluate here (local) or on a Ray cluster (needs blender_hierneat[cluster])")
@@ -480,7 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--modules", help="modules switched on (default: all)")
     p.add_argument("--trials", type=_positive_int, default=20)
     p.add_argument("--seed", type=_seed_arg, default=12345)
-    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--workers", type=_at_least(0), default=0)
     p.add_argument("--out", help="also write the JSON here")
     p.set_defaults(func=cmd_evaluate)
 
@@ -520,7 +526,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="full: the default training (each module to its behaviour target, its budget a cap), "
                         "as the shipped controller; quick: a toy budget (population 40, 6 generations a module)")
     p.add_argument("--seed", type=_seed_arg, default=1)
-    p.add_argument("--workers", type=int, default=0)
+    p.add_argument("--workers", type=_at_least(0), default=0)
     p.add_argument("--trials", type=_positive_int, default=20)
     p.add_argument("--no-baseline", action="store_true", help="skip the baseline run")
     p.set_defaults(func=cmd_demo)

@@ -286,9 +286,11 @@ def test_no_worker_outlives_blender(tmp_path, settings, how):
     pid = int(pid)
     if how == "kill":
         assert run.returncode == -signal.SIGKILL
-        deadline = time.monotonic() + 60             # the worker sees its stdin close and stops itself
-        while not process_gone(pid) and time.monotonic() < deadline:
-            time.sleep(0.2)
+        killed = time.monotonic()                    # the worker sees its stdin close and stops itself,
+        while not process_gone(pid) and time.monotonic() - killed < 30:     # checkpoint and controller first
+            time.sleep(0.05)
+        assert time.monotonic() - killed <= 5.0, f"the worker outlived Blender by {time.monotonic() - killed:.1f} s"
+        assert os.path.isfile(os.path.join(folder, "ck", "checkpoint.json"))
     else:
         # bpy 4.2 as a module may crash in its own teardown, after the atexit handlers have run
         ok = (0,) if bpy.app.version >= (4, 4, 0) else (0, -signal.SIGSEGV)

@@ -29,6 +29,7 @@ from ..physics.tasks import OBJECTIVES, TASKS, PushSettings, ReachSettings, Task
 from ..util.jsonio import HierneatError
 
 MAX_SEED = 2 ** 31 - 1
+MIN_POPULATION = 4
 MAX_SETTINGS_BYTES = 1024 * 1024
 
 
@@ -93,8 +94,9 @@ class TrainSettings:
                 raise ValueError(f"unknown module {m!r}; modules are {', '.join(TASKS)}")
         if len(set(self.modules)) != len(self.modules):
             raise ValueError("a module is listed twice")
-        if isinstance(self.population, bool) or not (isinstance(self.population, int) and self.population >= 4):
-            raise ValueError(f"population must be an integer >= 4, got {self.population!r}")
+        if isinstance(self.population, bool) or not (isinstance(self.population, int)
+                                                     and self.population >= MIN_POPULATION):
+            raise ValueError(f"population must be an integer >= {MIN_POPULATION}, got {self.population!r}")
         for m in self.modules:
             g = self.generations.get(m)
             if isinstance(g, bool) or not (isinstance(g, int) and g >= 1):

@@ -345,7 +345,8 @@ class Trainer:
             found = d.get("format") if isinstance(d, dict) else None
             raise ControllerError(f"{path}: not a {CHECKPOINT_FORMAT} file (format {found!r})")
         if d.get("rig_sha256") != spec.content_hash():
-            raise ControllerError(f"{path}: the checkpoint was made with a different rig")
+            raise ControllerError(f"{path}: the checkpoint was made with another rig than {spec.name!r} (its "
+                                  f"content hash differs): give the rig it was trained on, or another --resume folder")
         try:
             settings = TrainSettings.from_dict(d["settings"])
         except (KeyError, TypeError, ValueError) as exc:

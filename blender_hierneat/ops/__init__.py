@@ -13,7 +13,7 @@ import importlib
 
 from . import deps
 
-_NAMES = ("props", "training", "report_panel", "baking", "operators", "panel")
+_NAMES = ("props", "training", "report_panel", "baking", "pushes", "operators", "panel")
 _registered: list = []
 
 

@@ -22,6 +22,7 @@ from ..sim.control.trajectory import Trajectory, TrajectoryError
 from ..sim.neat.genome import ControllerError
 from . import bake as bake_mod
 from . import baking
+from ..sim.control import playback as sim_playback
 from . import export as export_mod
 from . import playback as playback_mod
 from . import report_panel
@@ -207,8 +208,9 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
                     self.report({"INFO"}, f"baking in the background ({full.seconds:.1f} s of simulation, "
                                           f"worker pid {job.pid})")
                     return {"FINISHED"}
-                traj, result = playback_mod.play_for_scene(scene, arm, ctl, request, target=target)
-                what += f": {playback_mod.describe(ctl, traj, result)}"
+                full = playback_mod.scene_request(scene, arm, ctl, request, target=target)
+                traj, result = sim_playback.play(ctl, full)
+                what += f": {playback_mod.describe(ctl, traj, result, full)}"
             if self.save_trajectory:
                 traj.save(resolve_path(self.save_trajectory, "trajectory output path"))
             action = bake_mod.bake_trajectory(arm, traj, scene=scene)

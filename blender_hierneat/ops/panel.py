@@ -16,6 +16,7 @@ import bpy
 from ..sim.rig.spec import ROLE_NAMES
 from ..sim.training.jobs import can_resume
 from .baking import draw_bake
+from .pushes import draw_pushes
 from .deps import draw_wrapped, wrap_width  # noqa: F401 - wrap_width: the tests measure labels with it
 from .props import MODULES
 from .training import module_history
@@ -240,6 +241,7 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
         sub.enabled = pb.reach
         sub.prop(pb, "reach_target")
         col.prop(pb, "seed")
+        draw_pushes(layout.box(), context)
         if not draw_bake(layout, context):
             layout.operator("hierneat.bake", text="Bake Controller", icon="REC")
     else:

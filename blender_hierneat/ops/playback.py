@@ -113,7 +113,25 @@ def scene_request(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Contro
     if request.reach and target is not None:
         target_world = sample_world_positions(scene, target, frame_start, fps, steps, hz) + \
             world_to_sim_offset(arm_obj, ctl)
-    return replace(request, seconds=seconds, fps=fps, target_world=target_world)
+    return replace(request, seconds=seconds, fps=fps, target_world=target_world,
+                   scene_pushes=scene_pushes(scene, frame_start, fps))
+
+
+def scene_pushes(scene: bpy.types.Scene, frame_start: int, fps: float) -> tuple:
+    """The panel's placed pushes as :class:`..sim.control.playback.ScenePush` (time from ``frame_start``)."""
+    from ..sim.control.playback import ScenePush
+
+    out = []
+    for i, p in enumerate(scene.hierneat.playback.scene_pushes):
+        d = np.asarray(p.direction, float)
+        norm = float(np.linalg.norm(d))
+        if not norm > 1e-9:
+            raise ValueError(f"placed push {i + 1} (frame {p.frame}) has no direction")
+        if p.frame < frame_start:
+            raise ValueError(f"placed push {i + 1} is at frame {p.frame}, before the bake's first frame {frame_start}")
+        out.append(ScenePush(time=(p.frame - frame_start) / fps, force=tuple(d / norm * p.force),
+                             duration=p.duration))
+    return tuple(out)
 
 
 def play_for_scene(scene: bpy.types.Scene, arm_obj: bpy.types.Object, ctl: Controller,

@@ -15,7 +15,8 @@ The operators turn these into plain ``sim`` dataclasses (:func:`import_options`)
 
 # No `from __future__ import annotations`: Blender reads the property annotations as objects.
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty,
+                       PointerProperty, StringProperty)
 
 from ..sim.control.playback import PlaybackRequest
 from ..sim.physics.tasks import TASKS
@@ -127,6 +128,18 @@ class HIERNEAT_PG_training(bpy.types.PropertyGroup):
         return [m for m in MODULES if getattr(self, f"train_{m}")]
 
 
+class HIERNEAT_PG_push(bpy.types.PropertyGroup):
+    """A push the user places: at a frame, a force in a world direction at the pelvis, for a while."""
+
+    frame: IntProperty(name="Frame", default=1, description="Scene frame at which the push begins")
+    direction: FloatVectorProperty(name="Direction", size=3, default=(1.0, 0.0, 0.0), subtype="XYZ",
+                                   description="World direction of the push (normalised when baked)")
+    force: FloatProperty(name="Force", default=120.0, min=0.0, soft_max=1000.0, unit="NONE",
+                         description="Force at the pelvis, newtons (training's pushes: 50-150 N)")
+    duration: FloatProperty(name="Duration", default=0.15, min=0.01, soft_max=1.0, unit="TIME_ABSOLUTE",
+                            description="How long the push lasts, seconds")
+
+
 class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
     """Baking a controller (or a trajectory) onto the armature and exporting the animation."""
 
@@ -155,6 +168,11 @@ class HIERNEAT_PG_playback(bpy.types.PropertyGroup):
                     "empty: random targets from the seed",
     )
     seed: IntProperty(name="Seed", default=0, min=0, description="Seed of the pushes and random targets")
+    scene_pushes: CollectionProperty(type=HIERNEAT_PG_push, name="Placed Pushes",
+                                     description="Pushes at chosen frames, applied by Bake Controller")
+    push_index: IntProperty(name="Active Push", default=0, min=0)
+    show_pushes: BoolProperty(name="Show Pushes", default=True,
+                              description="Draw the placed pushes as arrows in the viewport at their frames")
     trajectory_path: StringProperty(
         name="Trajectory",
         description="Trajectory JSON (hierneat-trajectory/1) to bake",
@@ -199,7 +217,7 @@ def playback_request(playback: HIERNEAT_PG_playback) -> PlaybackRequest:
                            pushes=playback.pushes, reach=playback.reach, seed=playback.seed)
 
 
-CLASSES = (HIERNEAT_PG_rig, HIERNEAT_PG_training, HIERNEAT_PG_playback, HIERNEAT_PG_scene)
+CLASSES = (HIERNEAT_PG_rig, HIERNEAT_PG_training, HIERNEAT_PG_push, HIERNEAT_PG_playback, HIERNEAT_PG_scene)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
 
 

@@ -340,6 +340,17 @@ def _target_file(path: str):
     return tw
 
 
+def _push_arg(text: str):
+    from .control.playback import ScenePush
+
+    try:
+        t, fx, fy, fz, dur = (float(v) for v in text.split(","))
+        return ScenePush(time=t, force=(fx, fy, fz), duration=dur)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--push wants T,FX,FY,FZ,DUR (seconds, newtons, seconds), got "
+                                         f"{text!r}: {exc}") from None
+
+
 def _watch_stdin_then_exit() -> None:
     """Leave when stdin closes (the parent, e.g. Blender, is gone)."""
     import threading
@@ -357,13 +368,14 @@ def _watch_stdin_then_exit() -> None:
 
 def cmd_play(args) -> int:
     from .control.controller import Controller
-    from .control.playback import PlaybackRequest, describe, fall_time, play
+    from .control.playback import PlaybackRequest, describe, fall_time, play, push_outcomes
     from .training.events import EventLog
 
     ctl = Controller.load(args.controller)
     request = PlaybackRequest(modules=() if args.pd_only else _modules_arg(args.modules), pushes=args.pushes,
                               reach=args.reach, seed=args.seed, seconds=args.seconds, fps=args.fps,
-                              target_world=_target_file(args.target_file) if args.target_file else None)
+                              target_world=_target_file(args.target_file) if args.target_file else None,
+                              scene_pushes=tuple(args.push or ()))
     events = EventLog(args.events, progress=False) if args.events else None
     if args.watch_stdin:
         _watch_stdin_then_exit()
@@ -377,7 +389,9 @@ def cmd_play(args) -> int:
             traj.save(args.out)
         summary = {"frames": traj.frame_count, "fps": traj.fps, "fell": bool(res.fall_step[0] >= 0),
                    "fell_at_s": fall_time(ctl, res), "reach_end_errors_m": [round(e, 4) for e in res.reach_end_errors[0]],
-                   "description": describe(ctl, traj, res), "out": args.out}
+                   "description": describe(ctl, traj, res, request), "out": args.out}
+        if request.scene_pushes:
+            summary["placed_pushes"] = push_outcomes(ctl, request, res)
         if events is not None:
             events.emit("done", **summary)
         print(json.dumps(summary))
@@ -498,6 +512,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pushes", action="store_true", help="random pushes at the pelvis")
     p.add_argument("--reach", action="store_true", help="run the reach FSM with random targets")
     p.add_argument("--pd-only", action="store_true", help="every module off: the rest pose held by PD control")
+    p.add_argument("--push", action="append", type=_push_arg, metavar="T,FX,FY,FZ,DUR",
+                   help="a placed push: at T s, force (FX, FY, FZ) N at the pelvis for DUR s (repeatable)")
     p.add_argument("--target-file", help=f"with --reach: the target per control step ({TARGET_FORMAT} JSON)")
     p.add_argument("--seed", type=_seed_arg, default=0)
     p.add_argument("--out", help="Trajectory JSON")

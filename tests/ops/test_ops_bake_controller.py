@@ -248,3 +248,35 @@ def test_a_failing_bake_worker_is_reported_whole(controller, tmp_path):
     state = _follow_bake(timeout=20)
     assert state.state == "FAILED" and "the controller went missing" in state.message
     assert not baking.running()
+
+
+def test_placed_pushes_from_the_panel_reach_the_bake_and_its_report(tmp_path):
+    """Two pushes placed with Add Push (frames 31 and 91): the bake applies them at those frames and
+    the report says how each went; a push without a direction is refused naming it."""
+    from blender_hierneat.ops import pushes
+    from blender_hierneat.sim.rig.files import default_controller
+
+    arm, scene = _scene(frames=(1, 120))
+    _activate(arm)
+    pb = scene.hierneat.playback
+    pb.controller_path = default_controller()
+    pb.use_reaching = False
+    for frame, direction, force in ((31, (0.0, 1.0, 0.0), 600.0), (91, (1.0, 0.0, 0.0), 40.0)):
+        scene.frame_set(frame)
+        assert bpy.ops.hierneat.push_add() == {"FINISHED"}
+        item = pb.scene_pushes[pb.push_index]
+        item.direction, item.force, item.duration = direction, force, 0.3
+    saved = tmp_path / "traj.json"
+    assert bpy.ops.hierneat.bake(worker="HERE", save_trajectory=str(saved)) == {"FINISHED"}
+    traj = Trajectory.load(str(saved))
+    assert [(e["frame"], e["force"]) for e in traj.events if e["type"] == "push"] == \
+        [(30, [0.0, 600.0, 0.0]), (90, [40.0, 0.0, 0.0])]
+    scene.frame_set(35)
+    assert pushes.active_pushes(scene) == [([0.0, 1.0, 0.0], 600.0)]          # drawn as an arrow now
+    scene.frame_set(60)
+    assert pushes.active_pushes(scene) == []
+    assert len(pushes.arrow_lines([0, 0, 1], [0, 1, 0], 600.0)) == 6
+    pb.scene_pushes[1].direction = (0.0, 0.0, 0.0)
+    with pytest.raises(RuntimeError, match="placed push 2 \\(frame 91\\) has no direction"):
+        bpy.ops.hierneat.bake(worker="HERE")
+    assert bpy.ops.hierneat.push_remove() == {"FINISHED"} and len(pb.scene_pushes) == 1

@@ -44,6 +44,11 @@ class RecordingLayout:
         assert name in data.bl_rna.properties.keys(), f"{data} has no property {name!r}"
         self.log.append(("prop", name))
 
+    def template_list(self, list_type, list_id, data, prop, active_data, active_prop, **kw):
+        assert hasattr(bpy.types, list_type), list_type
+        assert prop in data.bl_rna.properties.keys() and active_prop in active_data.bl_rna.properties.keys()
+        self.log.append(("template_list", prop))
+
     def prop_search(self, data, name, search_data, search_name, **kw):
         assert name in data.bl_rna.properties.keys() and hasattr(search_data, search_name)
         self.log.append(("prop_search", name))
@@ -63,8 +68,9 @@ def test_sections_draw(with_armature):
     panel.draw_rig(layout, bpy.context)
     panel.draw_playback(layout, bpy.context)
     ops = [x[1] for x in log if x[0] == "operator"]
-    assert ops == ["hierneat.add_humanoid", "hierneat.guess_roles", "hierneat.export_mjcf", "hierneat.bake",
-                   "hierneat.export_animation"]
+    assert ops == ["hierneat.add_humanoid", "hierneat.guess_roles", "hierneat.export_mjcf", "hierneat.push_add",
+                   "hierneat.push_remove", "hierneat.bake", "hierneat.export_animation"]
+    assert ("template_list", "scene_pushes") in log
     roles = [x[1] for x in log if x[0] == ("prop_search" if with_armature else "prop") and x[1].startswith("role_")]
     assert len(roles) == 8
     for cls in panel.CLASSES:

@@ -14,7 +14,7 @@ import numpy as np
 
 from .controller import Controller, build_network
 from ..physics.episodes import FAIL_FELL, FAIL_NAMES, EpisodeRunner
-from ..physics.tasks import PushSettings, ReachSettings, default_task, make_schedule
+from ..physics.tasks import Push, PushSettings, ReachSettings, default_task, make_schedule
 from .trajectory import resample, trajectory_from_states
 
 
@@ -142,6 +142,44 @@ def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = N
 
 
 @dataclass(frozen=True)
+class ScenePush:
+    """A push the user placed: at ``time`` seconds into the playback, ``force`` (world x, y, z, N) at
+    the pelvis for ``duration`` seconds."""
+
+    time: float
+    force: tuple
+    duration: float = 0.15
+
+    def __post_init__(self):
+        force = tuple(float(f) for f in self.force)
+        if len(force) != 3 or not all(np.isfinite(force)):
+            raise ValueError(f"a push's force must be three finite numbers (N), got {self.force!r}")
+        if not (np.isfinite(self.time) and self.time >= 0):
+            raise ValueError(f"a push's time must be >= 0 s, got {self.time!r}")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"a push's duration must be > 0 s, got {self.duration!r}")
+        object.__setattr__(self, "force", force)
+
+
+def push_outcomes(ctl: Controller, request: "PlaybackRequest", result, window: float = 2.0) -> list:
+    """For each of ``request.scene_pushes``: ``"survived"`` (still up ``window`` seconds after the
+    push began, or at the end), ``"fell"`` (fell within that window), or ``"already down"``."""
+    hz = ctl.sim.control_hz
+    step = getattr(result, "fall_step", None)
+    fell = int(step[0]) if step is not None and step[0] >= 0 else None
+    out = []
+    for p in request.scene_pushes:
+        start = int(round(p.time * hz))
+        if fell is not None and fell < start:
+            out.append("already down")
+        elif fell is not None and fell < start + int(round((p.duration + window) * hz)):
+            out.append("fell")
+        else:
+            out.append("survived")
+    return out
+
+
+@dataclass(frozen=True)
 class PlaybackRequest:
     """One playback, as the panel, headless.py and the CLI describe it; :func:`play` resolves it once.
 
@@ -151,6 +189,7 @@ class PlaybackRequest:
     reach: run the reach FSM; its targets come from ``seed``, or follow ``target_world``, shape
       ``(control steps, 3)`` in world metres (a moving target; the steps cover ``seconds``).
     seed: the pushes' and random targets' seed. seconds, fps: length and frame rate of the trajectory.
+    scene_pushes: pushes the user placed (:class:`ScenePush`), applied with or without the random ones.
     """
 
     modules: Optional[tuple] = None
@@ -161,10 +200,12 @@ class PlaybackRequest:
     push_settings: Optional[PushSettings] = None
     seconds: float = 10.0
     fps: float = 30.0
+    scene_pushes: tuple = ()
 
     def __post_init__(self):
         if self.modules is not None:
             object.__setattr__(self, "modules", tuple(self.modules))
+        object.__setattr__(self, "scene_pushes", tuple(self.scene_pushes))
 
     def episode(self, ctl: Controller):
         """(module flags, task, schedule) of this request on ``ctl``: the reaching task's settings
@@ -174,6 +215,10 @@ class PlaybackRequest:
         task = replace(base, pushes=(self.push_settings or PushSettings()) if self.pushes else None,
                        reach=(base.reach or ReachSettings()) if self.reach else None)
         sched = make_schedule(task, ctl.sim.control_hz, self.seed, seconds=self.seconds)
+        for p in self.scene_pushes:
+            start = int(round(p.time * ctl.sim.control_hz))
+            if start < sched.control_steps:
+                sched.pushes.append(Push(start, max(1, int(round(p.duration * ctl.sim.control_hz))), p.force))
         if self.target_world is not None:
             tw = np.asarray(self.target_world, float)
             if tw.shape != (sched.control_steps, 3):
@@ -217,8 +262,8 @@ def fall_time(ctl: Controller, result) -> Optional[float]:
     return float((step[0] + 1) / ctl.sim.control_hz)
 
 
-def describe(ctl: Controller, traj: Trajectory, result) -> str:
-    """One line on what happened in a played episode."""
+def describe(ctl: Controller, traj: Trajectory, result, request: Optional["PlaybackRequest"] = None) -> str:
+    """One line on what happened in a played episode (with ``request``: how each placed push went)."""
     pushes = sum(1 for e in traj.events if e.get("type") == "push")
     parts = [f"{traj.frame_count} frames"]
     if pushes:
@@ -229,4 +274,8 @@ def describe(ctl: Controller, traj: Trajectory, result) -> str:
                      (f" (median of {len(errs)} reaches)" if len(errs) > 1 else ""))
     fell = fall_time(ctl, result)
     parts.append(f"fell at {fell:.1f} s" if fell is not None else "stayed up")
+    if request is not None and request.scene_pushes:
+        outcomes = push_outcomes(ctl, request, result)
+        parts.append("placed pushes: " + "; ".join(
+            f"{p.time:.2f} s {float(np.linalg.norm(p.force)):.0f} N {o}" for p, o in zip(request.scene_pushes, outcomes)))
     return ", ".join(parts)

@@ -482,6 +482,8 @@ def play_command(interpreter: str, folder: str, controller: str, request) -> lis
         cmd += ["--modules", ",".join(request.modules)] if request.modules else ["--pd-only"]
     if request.pushes:
         cmd.append("--pushes")
+    for p in request.scene_pushes:
+        cmd += ["--push", ",".join(repr(float(v)) for v in (p.time, *p.force, p.duration))]
     if request.reach:
         cmd.append("--reach")
     if request.reach and request.target_world is not None:

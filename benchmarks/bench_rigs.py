@@ -24,6 +24,7 @@ its figures (a table, or one JSON object with --json) and sets itself to nice 10
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -37,6 +38,20 @@ sys.path.insert(0, os.path.join(ROOT, "tests", "ops"))
 RIGS = ("default", "rigify", "mixamo", "humanoid_150cm", "humanoid_210cm")
 TARGET = {"default": 0.90}
 TARGET_OTHER = 0.80
+
+
+@contextlib.contextmanager
+def stdout_to_stderr():
+    """Blender and Rigify print to the process's stdout (C level): keep it for the table / --json."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def export_with_bpy(names: list, folder: str) -> dict:
@@ -66,20 +81,28 @@ def export_with_bpy(names: list, folder: str) -> dict:
     return out
 
 
-def train_and_measure(spec, *, population: int, generations: int, trials: int, seed: int, workers: int) -> dict:
+def train_and_measure(spec, *, population: int, generations: int, trials: int, seed: int, workers: int,
+                      events_path: str) -> dict:
     """Posing + standing trained on ``spec``; standing survival as ``evaluate`` measures it."""
     from blender_hierneat.sim.control.playback import controller_network, standing_figures
     from blender_hierneat.sim.physics.episodes import EpisodeRunner
+    from blender_hierneat.sim.training.events import EventLog
     from blender_hierneat.sim.training.trainer import Trainer, TrainSettings
 
     settings = TrainSettings(modules=["posing", "standing"], population=population, seed=seed,
                              generations={"posing": generations, "standing": generations})
     t0 = time.perf_counter()
-    trainer = Trainer(spec, settings, workers=workers)
-    ctl = trainer.run()
+    events = EventLog(events_path, progress=False)
+    try:
+        ctl = Trainer(spec, settings, workers=workers, events=events).run()
+    finally:
+        events.close()
     ran: dict = {}                      # generations each module ran (stop at targets may end one early)
-    for row in trainer.history:
-        ran[row["module"]] = ran.get(row["module"], 0) + 1
+    with open(events_path, encoding="utf-8") as fh:
+        for line in fh:
+            ev = json.loads(line)
+            if ev["type"] == "module_done":
+                ran[ev["module"]] = ev["generations_run"]
     train_s = time.perf_counter() - t0
     runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=workers)
     net = controller_network(ctl, ["posing", "standing"], copies=trials)
@@ -118,7 +141,8 @@ def main(argv=None) -> int:
     sources = {"default": (find_rig(), [])} if "default" in names else {}
     built = [n for n in names if n != "default"]
     if built:
-        sources.update(export_with_bpy(built, folder))
+        with stdout_to_stderr():
+            sources.update(export_with_bpy(built, folder))
     rows = []
     for name in names:
         path, warnings = sources[name]
@@ -130,8 +154,12 @@ def main(argv=None) -> int:
                "pd_line": report.pd_line(), "rig_file": path}
         print(f"{name}: {report.headline()}; PD alone: {report.pd_line()}; training...", file=sys.stderr,
               flush=True)
+        events = os.path.join(folder, f"{name}_events.jsonl")
+        if os.path.exists(events):
+            os.unlink(events)
         row.update(train_and_measure(spec, population=args.population, generations=args.generations,
-                                     trials=args.trials, seed=args.seed, workers=args.workers))
+                                     trials=args.trials, seed=args.seed, workers=args.workers,
+                                     events_path=events))
         row["target"] = TARGET.get(name, TARGET_OTHER)
         row["meets_target"] = row["standing_survival"] >= row["target"]
         rows.append(row)

@@ -14,20 +14,23 @@ import bpy
 zip_path, out_dir = sys.argv[1], sys.argv[2]
 result = {}
 bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+# Install first, enable second: the add-on imports mujoco and neat when it registers, and the
+# wheels Blender installed for the extension (bundled mujoco with Blender's numpy) must be the
+# ones it gets, not this test interpreter's own. One copy of mujoco per process: a second one
+# cannot register its plugins.
+# Blender writes the wheels into this folder when the extension is enabled; it goes first on
+# sys.path (made now, so the import system watches it from the start).
+site = os.path.join(bpy.utils.user_resource("EXTENSIONS"), ".local", "lib",
+                    f"python{sys.version_info.major}.{sys.version_info.minor}", "site-packages")
+os.makedirs(site, exist_ok=True)
+sys.path.insert(0, site)
+result["mujoco_loaded_before_enable"] = "mujoco" in sys.modules
 result["install"] = sorted(bpy.ops.extensions.package_install_files(
     filepath=zip_path, repo="user_default", enable_on_install=True))
+result["site_packages"] = sorted(os.listdir(site))
 module = importlib.import_module("bl_ext.user_default.blender_hierneat")
 result["module_file"] = module.__file__
 result["package"] = module.__package__
-
-# the wheels Blender installed for the extension must load (bundled mujoco with Blender's numpy)
-site = os.path.join(bpy.utils.user_resource("EXTENSIONS"), ".local", "lib",
-                    f"python{sys.version_info.major}.{sys.version_info.minor}", "site-packages")
-result["site_packages"] = sorted(os.listdir(site)) if os.path.isdir(site) else []
-sys.path.insert(0, site)
-for name in [m for m in sys.modules if m == "mujoco" or m.startswith("mujoco.") or m == "neat"
-             or m.startswith("neat.")]:
-    del sys.modules[name]
 import mujoco  # noqa: E402
 import neat  # noqa: E402
 

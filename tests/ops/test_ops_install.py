@@ -58,6 +58,7 @@ def test_installed_zip_runs_as_bl_ext_user_default(zips, tmp_path):
     assert result["package"] == "bl_ext.user_default.blender_hierneat"
     assert result["module_file"].startswith(ext)
     assert {"mujoco", "neat"} <= set(result["site_packages"])
+    assert result["mujoco_loaded_before_enable"] is False
     assert result["mujoco_file"].startswith(ext) and result["neat_file"].startswith(ext)
     assert result["add_humanoid"] == ["FINISHED"] and result["export_mjcf"] == ["FINISHED"]
     assert result["rig_path"].startswith(ext)              # the rig data shipped inside the zip

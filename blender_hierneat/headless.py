@@ -125,6 +125,12 @@ def load_addon():
     return pkg
 
 
+def _addon_module(name: str):
+    """A module of the registered add-on (``ops.rig_extract``...), whatever its package name."""
+    cls = __import__("bpy").types.Operator.bl_rna_get_subclass_py("HIERNEAT_OT_bake")
+    return importlib.import_module(cls.__module__.rsplit(".ops", 1)[0] + "." + name)
+
+
 def call(op, what: str, **kw) -> None:
     """Run an operator; its ERROR report becomes a HeadlessError."""
     try:
@@ -170,9 +176,9 @@ def choose_armature(name):
         if obj is None or obj.type != "ARMATURE":
             raise HeadlessError(f"no armature named {name!r}")
     else:
-        active = bpy.context.view_layer.objects.active
+        active = _addon_module("ops.rig_extract").armature_of(bpy.context.view_layer.objects.active)
         arms = [o for o in bpy.context.view_layer.objects if o.type == "ARMATURE"]
-        if active is not None and active.type == "ARMATURE":
+        if active is not None:
             obj = active
         elif len(arms) == 1:
             obj = arms[0]
@@ -226,7 +232,7 @@ def train(pkg, args) -> str:
     except ValueError as exc:
         raise HeadlessError(f"training: {exc}") from None
     tr = bpy.context.scene.hierneat.training
-    for m in ("posing", "standing", "reaching"):
+    for m in _addon_module("sim.physics.tasks").TASKS:        # the one list of modules
         setattr(tr, f"train_{m}", m in settings.modules)
     tr.mode = "BASELINE" if settings.baseline else "HIERARCHICAL"
     tr.population, tr.generations, tr.seed = settings.population, request.generations, settings.seed

@@ -19,16 +19,8 @@ from .baking import draw_bake
 from .pushes import draw_pushes
 from .deps import draw_wrapped, wrap_width  # noqa: F401 - wrap_width: the tests measure labels with it
 from .props import MODULES
+from .rig_extract import armature_of
 from .training import module_history
-
-
-def _armature(context: bpy.types.Context):
-    obj = context.active_object
-    if obj is not None and obj.type == "ARMATURE":
-        return obj
-    if obj is not None and obj.parent is not None and obj.parent.type == "ARMATURE":
-        return obj.parent
-    return None
 
 
 def _browser_path(path: str) -> str:
@@ -51,7 +43,7 @@ def draw_rig(layout: bpy.types.UILayout, context: bpy.types.Context) -> None:
     col = layout.column(align=True)
     col.prop(rig, "rig_file", text="")
     col.operator("hierneat.add_humanoid", icon="ARMATURE_DATA")
-    arm = _armature(context)
+    arm = armature_of(context.active_object)
     box = layout.box()
     header = box.row()
     header.label(text="Roles", icon="BONE_DATA")
@@ -267,7 +259,7 @@ class HIERNEAT_PT_main(bpy.types.Panel):
     bl_category = "HierNEAT"
 
     def draw(self, context: bpy.types.Context) -> None:
-        arm = _armature(context)
+        arm = armature_of(context.active_object)
         self.layout.label(text=f"Armature: {arm.name}" if arm else "No armature selected",
                           icon="OUTLINER_OB_ARMATURE" if arm else "ERROR")
 

@@ -25,20 +25,31 @@ from .rig_create import BONE_META_KEY, RIG_META_KEY
 WEIGHT_EPSILON = 1e-6
 
 
+def armature_of(obj: Optional[bpy.types.Object]) -> Optional[bpy.types.Object]:
+    """The one armature lookup: ``obj`` itself if it is an armature, else the armature it is
+    parented to, else (a mesh) the one its Armature modifier uses; None if there is none."""
+    if obj is None:
+        return None
+    if obj.type == "ARMATURE":
+        return obj
+    if obj.parent is not None and obj.parent.type == "ARMATURE":
+        return obj.parent
+    if obj.type == "MESH":
+        for mod in obj.modifiers:
+            if mod.type == "ARMATURE" and mod.object is not None:
+                return mod.object
+    return None
+
+
 def find_armature(context: bpy.types.Context) -> bpy.types.Object:
-    """The active armature, or the armature of the active mesh (its parent or Armature modifier).
+    """The armature of the active object (:func:`armature_of`).
 
     Raises RigError with a message for the user when there is none.
     """
     obj = context.active_object
-    if obj is not None and obj.type == "ARMATURE":
-        return obj
-    if obj is not None and obj.type == "MESH":
-        if obj.parent is not None and obj.parent.type == "ARMATURE":
-            return obj.parent
-        for mod in obj.modifiers:
-            if mod.type == "ARMATURE" and mod.object is not None:
-                return mod.object
+    arm = armature_of(obj)
+    if arm is not None:
+        return arm
     what = f"the active object {obj.name!r} is a {obj.type.lower()}" if obj else "no object is active"
     raise RigError(f"no armature: {what}; select the character's armature (or one of its meshes)")
 

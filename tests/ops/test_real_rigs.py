@@ -2,7 +2,8 @@
 a Mixamo-style FBX import (rotated 90 degrees about X, scale 0.01, centimetres, _End leaves,
 finger chains), each with a Skin-modifier body skinned by automatic weights, and the default
 humanoid scaled to 1.5 m and 2.1 m. Each exports with default options to a model that compiles,
-steps without MuJoCo warnings and whose home keyframe has only foot/toe-floor contacts.
+steps without MuJoCo warnings, whose home keyframe has only foot/toe-floor contacts, and whose
+rest pose stands 20 s under PD alone with zero MuJoCo warnings.
 
 Each rig is built once per session and saved to a .blend that every test opens."""
 
@@ -187,12 +188,7 @@ def test_export_report_reaches_the_panel_wrapped_to_the_default_sidebar(rig_blen
     assert widest <= 229 - 40, (widest, max(log, key=lambda s: blf.dimensions(0, s)[0]))
 
 
-# The Rigify rig (1.98 m, four-segment spine, two neck bodies) falls under
-# PD alone (3.2 s with the load-scaled gains, measured); it joins this list when it stands.
-STANDING_RIGS = ("mixamo", "humanoid_150cm", "humanoid_210cm")
-
-
-@pytest.mark.parametrize("name", STANDING_RIGS)
+@pytest.mark.parametrize("name", RIGS)
 def test_stands_20_s_under_pd_alone_without_warnings(exported, name):
     from blender_hierneat.sim.physics.pd_check import rest_pose_stand
 

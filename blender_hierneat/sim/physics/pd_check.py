@@ -256,7 +256,7 @@ def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = Non
         cause = f"MuJoCo warnings {run.warnings or 'none'}" + (
             f", non-finite state at {run.diverged_step * run.timestep:.2f} s" if run.diverged_step else "")
     elif not stands:
-        if run.give_way is not None and (run.give_way[0] <= end):
+        if run.give_way is not None and run.give_way[0] <= end:   # it gave way before the fall
             step, j, err, saturated = run.give_way
             why = (f"its actuator was at the torque limit ({spec.dofs[j][1].torque_limit:g} Nm): the joint needs "
                    f"a higher limit") if saturated else "its gain is too low for the load it holds"
@@ -265,7 +265,9 @@ def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = Non
                      f"{GIVE_WAY_RAD:g} rad (at {step * run.timestep:.2f} s); {why}")
         else:
             failure = "falls"
-            cause = "it topples as a whole (no joint gives way first)"
+            cause = (f"it topples as a whole: no joint leaves its rest angle by {GIVE_WAY_RAD:g} rad first, and the "
+                     f"centre of mass was only {100 * margin:.1f} cm inside the support polygon at rest (small "
+                     f"drifts of stiff but not rigid joints carry it over the edge of the feet)")
         if run.com_exit_step is not None:
             cause += f"; the centre of mass left the support polygon at {run.com_exit_step * run.timestep:.2f} s"
     return RigCheck(rig=spec.name, bodies=len(spec.bodies), dofs=len(spec.dofs),

@@ -197,3 +197,29 @@ def test_big_visual_meshes_are_left_out_but_colliders_use_every_vertex():
     assert any("more than 10" in w for w in warnings)
     for a, b in zip(small.bodies, big.bodies):
         assert a.colliders == b.colliders
+
+
+def test_a_heel_bone_extends_the_sole_back_to_it():
+    """A (non-deform) heel bone below the ankle, as Rigify's ORG-heel.02.L: the foot's box
+    reaches back to it; without it the box ends where the foot's own vertices do."""
+    heel = {"heel.L": ("shin.L", (0.13, 0.15, 0.0), (0.07, 0.15, 0.0))}
+    plain, _ = rigspec_from_armature(data_with(raw_bones()))
+    bones = raw_bones(heel, deform={"heel.L": False})
+    with_heel, _ = rigspec_from_armature(data_with(bones, skip=("heel.L",)))
+
+    def back_edge(spec):      # world y of the foot box's back (the character faces -y)
+        from blender_hierneat.sim.physics.mjcf import compile_model
+        import mujoco
+
+        cm = compile_model(spec)
+        d = mujoco.MjData(cm.model)
+        mujoco.mj_resetDataKeyframe(cm.model, d, 0)
+        mujoco.mj_forward(cm.model, d)
+        g = mujoco.mj_name2id(cm.model, mujoco.mjtObj.mjOBJ_GEOM, "foot.L_col0")
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        corners = d.geom_xpos[g] + (signs * cm.model.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
+        return corners[:, 1].max()
+
+    assert back_edge(with_heel) == pytest.approx(0.15, abs=1e-6)
+    assert back_edge(plain) < 0.12          # the blob of vertices around the foot bone
+    assert [b.name for b in with_heel.bodies] == [b.name for b in plain.bodies]   # no heel body

@@ -676,6 +676,7 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
     if not options.roles:
         _check_upright_biped(roles_bones, by_name, kept, classes)
     roles = Roles(**{r: body_name[b] for r, b in roles_bones.items()})
+    _heel_sole_points(bones, inputs, roles)
     if data.meta is not None:
         rig_name, hand_site, notes = data.meta.name, data.meta.hand_site, data.meta.notes
     else:
@@ -694,6 +695,22 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
         body.bone = n      # build_rigspec validated the spec; the source bone names are non-empty strings
     spec.merged_bones = merges
     return spec, warnings
+
+
+def _heel_sole_points(bones: Sequence[RawBone], inputs: list[BoneInput], roles: Roles) -> None:
+    """A heel bone (any bone named "heel", deform or not: Rigify's ``ORG-heel.02.L``) below a
+    foot's ankle marks where that foot's sole reaches back to: its head and tail become the
+    nearer foot's ``sole_points``."""
+    feet = [i for i in inputs if i.name in (roles.left_foot, roles.right_foot)]
+    if not feet:
+        return
+    for b in bones:
+        if "heel" not in b.name.lower():
+            continue
+        ends = [np.asarray(b.head, float), np.asarray(b.head, float) + b.rot[:, 1] * b.length]
+        foot = min(feet, key=lambda f: float(np.linalg.norm((np.asarray(f.pos) - ends[0])[:2])))
+        if max(e[2] for e in ends) < foot.pos[2]:
+            foot.sole_points = np.vstack([np.asarray(foot.sole_points, float).reshape(-1, 3), ends])
 
 
 def _resolve_roles(bones: list[RawBone], kept: list[str], body_of_bone: dict[str, Optional[str]],

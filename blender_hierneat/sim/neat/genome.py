@@ -26,7 +26,7 @@ import math
 import warnings
 from dataclasses import dataclass
 from itertools import count
-from random import gauss, random
+from random import choice, gauss, random
 
 import neat
 from neat.activations import ActivationFunctionSet
@@ -397,6 +397,80 @@ class FastConnectionGene(DefaultConnectionGene):
         return new
 
 
+class FastNodeGene(DefaultNodeGene):
+    """DefaultNodeGene with the same mutate/crossover/copy/distance results, less overhead.
+
+    Same attributes (bias, response: float; activation, aggregation: str; time_constant:
+    float), same calls to random(), gauss() and choice() in the same order as neat 2.0.0's
+    generic attribute code (FloatAttribute/StringAttribute.mutate_value, BaseGene.crossover).
+    The output nodes of every genome mutate too (then are pinned), so this runs for 31+ nodes
+    a genome: the stock loop over attribute objects was a large part of reproduction.
+    """
+    _attr = {a.name: a for a in DefaultNodeGene._gene_attributes}
+    if ([a.name for a in DefaultNodeGene._gene_attributes] != ["bias", "response", "activation", "aggregation",
+                                                               "time_constant"] or set(OUTPUT_NODE_ATTRIBUTES)
+            != {"bias", "response", "activation", "aggregation"}):
+        raise ImportError("neat's DefaultNodeGene attributes changed: FastNodeGene needs updating")
+
+    def mutate(self, config):
+        rate = config.bias_mutate_rate
+        r = random()
+        if r < rate:
+            self.bias = max(min(self.bias + gauss(0.0, config.bias_mutate_power), config.bias_max_value),
+                            config.bias_min_value)
+        elif r < config.bias_replace_rate + rate:
+            self.bias = self._attr["bias"].init_value(config)
+        rate = config.response_mutate_rate
+        r = random()
+        if r < rate:
+            self.response = max(min(self.response + gauss(0.0, config.response_mutate_power),
+                                    config.response_max_value), config.response_min_value)
+        elif r < config.response_replace_rate + rate:
+            self.response = self._attr["response"].init_value(config)
+        rate = config.activation_mutate_rate
+        if rate > 0 and random() < rate:
+            self.activation = choice(config.activation_options)
+        rate = config.aggregation_mutate_rate
+        if rate > 0 and random() < rate:
+            self.aggregation = choice(config.aggregation_options)
+        rate = config.time_constant_mutate_rate
+        r = random()
+        if r < rate:
+            v = self.time_constant + gauss(0.0, config.time_constant_mutate_power)
+            self.time_constant = max(min(v, config.time_constant_max_value), config.time_constant_min_value)
+        elif r < config.time_constant_replace_rate + rate:
+            self.time_constant = self._attr["time_constant"].init_value(config)
+
+    def copy(self):
+        new = object.__new__(type(self))
+        new.key = self.key
+        new.bias, new.response = self.bias, self.response
+        new.activation, new.aggregation = self.activation, self.aggregation
+        new.time_constant = self.time_constant
+        return new
+
+    def crossover(self, gene2):
+        if self.key != gene2.key:
+            raise AssertionError(f"crossover of different genes {self} and {gene2}")
+        new = object.__new__(type(self))
+        new.key = self.key
+        new.bias = self.bias if random() > 0.5 else gene2.bias
+        new.response = self.response if random() > 0.5 else gene2.response
+        new.activation = self.activation if random() > 0.5 else gene2.activation
+        new.aggregation = self.aggregation if random() > 0.5 else gene2.aggregation
+        new.time_constant = self.time_constant if random() > 0.5 else gene2.time_constant
+        return new
+
+    def distance(self, other, config):
+        d = abs(self.bias - other.bias) + abs(self.response - other.response)
+        d += abs(self.time_constant - other.time_constant)
+        if self.activation != other.activation:
+            d += 1.0
+        if self.aggregation != other.aggregation:
+            d += 1.0
+        return d * config.compatibility_weight_coefficient
+
+
 # --------------------------------------------------------------------------- genomes
 
 class FastGenome(DefaultGenome):
@@ -414,7 +488,7 @@ class FastGenome(DefaultGenome):
 
     @classmethod
     def parse_config(cls, param_dict):
-        param_dict["node_gene_type"] = DefaultNodeGene
+        param_dict["node_gene_type"] = FastNodeGene
         param_dict["connection_gene_type"] = FastConnectionGene
         return HierGenomeConfig(param_dict, cls.__name__)
 
@@ -467,12 +541,19 @@ class FastGenome(DefaultGenome):
         if self.nodes or other.nodes:
             mine, theirs = self.nodes, other.nodes
             disjoint = sum(1 for k in theirs if k not in mine)
+            wcoef = config.compatibility_weight_coefficient
             for k, n1 in mine.items():
                 n2 = theirs.get(k)
                 if n2 is None:
                     disjoint += 1
-                else:
-                    node_distance += n1.distance(n2, config)
+                else:   # FastNodeGene.distance (stock arithmetic), inlined
+                    d = abs(n1.bias - n2.bias) + abs(n1.response - n2.response)
+                    d += abs(n1.time_constant - n2.time_constant)
+                    if n1.activation != n2.activation:
+                        d += 1.0
+                    if n1.aggregation != n2.aggregation:
+                        d += 1.0
+                    node_distance += d * wcoef
             node_distance = ((node_distance + disjoint_coef * disjoint)
                              / max(len(mine), len(theirs)))
         connection_distance = 0.0
@@ -533,11 +614,13 @@ class FastGenome(DefaultGenome):
 
 def pin_output_nodes(genome, genome_config) -> None:
     """Reset every output node of genome to OUTPUT_NODE_ATTRIBUTES (in place)."""
+    a = OUTPUT_NODE_ATTRIBUTES
+    bias, response, activation, aggregation = a["bias"], a["response"], a["activation"], a["aggregation"]
+    nodes = genome.nodes
     for k in genome_config.output_keys:
-        ng = genome.nodes.get(k)
-        if ng is not None:
-            for name, value in OUTPUT_NODE_ATTRIBUTES.items():
-                setattr(ng, name, value)
+        ng = nodes.get(k)
+        if ng is not None:   # (two calls a child: written out, not a loop over attribute names)
+            ng.bias, ng.response, ng.activation, ng.aggregation = bias, response, activation, aggregation
 
 
 class HierGenome(FastGenome):

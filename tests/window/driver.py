@@ -225,6 +225,7 @@ def script():
     tr.train_reaching = False
     tr.population, tr.generations = 12, 2
     phase("train")
+    R["load_at_train"] = os.getloadavg()[0]
     t = time.monotonic()
     with override():
         R["train"] = sorted(bpy.ops.hierneat.train(settings_path=SETTINGS, workers=1))
@@ -305,9 +306,17 @@ def script():
     phase("bake")
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, BAKE_FRAMES
+    scene.render.fps, scene.render.fps_base = 30, 1.0
     pb = scene.hierneat.playback
     R["playback_controller"] = pb.controller_path
     pb.pushes = True
+    scene.frame_set(61)                       # a push placed in the panel: frame 61 = 2 s at 30 fps
+    with override():
+        bpy.ops.hierneat.push_add()
+    item = pb.scene_pushes[pb.push_index]
+    item.direction, item.force, item.duration = (0.0, 1.0, 0.0), 120.0, 0.2
+    scene.frame_set(1)
+    R["load_at_bake"] = os.getloadavg()[0]
     t = time.monotonic()
     with override():
         R["bake"] = sorted(bpy.ops.hierneat.bake())
@@ -324,6 +333,10 @@ def script():
     for _ in range(10):
         yield
     screenshot("6_baked.png")
+    scene.frame_set(63)                       # the placed push acts: its arrow at the pelvis
+    for _ in range(10):
+        yield
+    screenshot("7_push_arrow.png")
     phase("end")
     R["info_log"] = info_log()
 

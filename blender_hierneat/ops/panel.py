@@ -134,11 +134,16 @@ def draw_job(box: bpy.types.UILayout, context: bpy.types.Context, job) -> None:
     if running:
         col.label(text=f"About {format_seconds(job.remaining)} left" if job.remaining >= 0 else "Estimating time left",
                   icon="BLANK1")
+    history = module_history()
+    if running and job.module in history:
+        col.label(text=sparkline([b for _, b, _ in history[job.module]], wrap_width(context) - 4), icon="GRAPH")
     done = _finished_modules(job)
     if done:
         sub = box.column(align=True)
         for name, gens, best in done:
             sub.label(text=f"{name} {gens} gen, best {_number(best)}", icon="CHECKMARK")
+            sub.label(text=sparkline([b for _, b, _ in history.get(name, [])], wrap_width(context) - 4),
+                      icon="BLANK1")
     icon = {"DONE": "CHECKMARK", "CANCELLED": "CANCEL", "FAILED": "ERROR"}.get(job.state, "INFO")
     if job.message:
         draw_wrapped(box, context, job.message, icon=icon)
@@ -150,6 +155,21 @@ def draw_job(box: bpy.types.UILayout, context: bpy.types.Context, job) -> None:
         current = os.path.abspath(bpy.path.abspath(pb.controller_path)) if pb.controller_path else ""
         if current != os.path.abspath(job.controller):
             box.operator("hierneat.use_trained_controller", icon="IMPORT")
+
+
+BARS = "▁▂▃▄▅▆▇█"
+
+
+def sparkline(values: list, width: int) -> str:
+    """Best fitness per generation as a line of bars, the last ``width`` generations, scaled from the
+    lowest to the highest shown (the module's fitness curve at a glance)."""
+    vals = [float(v) for v in values if v is not None and v == v][-max(1, width):]
+    if not vals:
+        return ""
+    lo, hi = min(vals), max(vals)
+    span = hi - lo
+    return "".join(BARS[int(round((v - lo) / span * (len(BARS) - 1))) if span > 0 else len(BARS) // 2]
+                   for v in vals)
 
 
 def _finished_modules(job) -> list:

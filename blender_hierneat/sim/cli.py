@@ -351,21 +351,6 @@ def _push_arg(text: str):
                                          f"{text!r}: {exc}") from None
 
 
-def _watch_stdin_then_exit() -> None:
-    """Leave when stdin closes (the parent, e.g. Blender, is gone)."""
-    import threading
-
-    def watch():
-        try:
-            while sys.stdin.read(4096):
-                pass
-        except (OSError, ValueError):
-            pass
-        os._exit(3)
-
-    threading.Thread(target=watch, daemon=True).start()
-
-
 def cmd_play(args) -> int:
     from .control.controller import Controller
     from .control.playback import PlaybackRequest, describe, fall_time, play, push_outcomes
@@ -378,7 +363,9 @@ def cmd_play(args) -> int:
                               scene_pushes=tuple(args.push or ()))
     events = EventLog(args.events, progress=False) if args.events else None
     if args.watch_stdin:
-        _watch_stdin_then_exit()
+        from .training.trainer import on_stdin_closed
+
+        on_stdin_closed(lambda: None)
     try:
         def progress(k, steps):
             if events is not None:

@@ -155,3 +155,10 @@ def test_playback_section_shows_only_the_controllers_modules(tmp_path):
 def test_format_seconds():
     assert [panel.format_seconds(s) for s in (0, 59.6, 61, 3600, 3725)] == ["0:00", "1:00", "1:01", "1:00:00",
                                                                          "1:02:05"]
+
+
+def test_sparkline_is_the_fitness_curve_in_one_label():
+    assert panel.sparkline([1.0, 2.0, 3.0, 3.0], 10) == "▁▅██"
+    assert panel.sparkline([5.0] * 3, 10) == "▅▅▅" and panel.sparkline([], 10) == ""
+    assert panel.sparkline(list(range(100)), 20) == panel.sparkline(list(range(80, 100)), 20)   # the last 20
+    assert len(panel.sparkline(list(range(100)), 27)) <= 27

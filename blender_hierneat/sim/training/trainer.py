@@ -415,15 +415,21 @@ def install_stop_handlers(trainer: Trainer, watch_stdin: bool = False) -> None:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     if watch_stdin:
-        def watch():
-            try:
-                while sys.stdin.read(4096):
-                    pass
-            except (OSError, ValueError):
-                pass
-            trainer.cancel_requested.set()
-            # the parent is gone: give the trainer a few seconds to checkpoint, then go
-            time.sleep(30)
-            os._exit(3)
+        # the parent is gone: ask the trainer to stop, give it a few seconds to checkpoint, then go
+        on_stdin_closed(trainer.cancel_requested.set, grace_seconds=30.0)
 
-        threading.Thread(target=watch, daemon=True).start()
+
+def on_stdin_closed(then, grace_seconds: float = 0.0) -> None:
+    """When stdin closes (the parent that holds its other end, e.g. Blender, is gone), call ``then()``,
+    wait ``grace_seconds`` and exit with code 3. A daemon thread; returns at once."""
+    def watch():
+        try:
+            while sys.stdin.read(4096):
+                pass
+        except (OSError, ValueError):
+            pass
+        then()
+        time.sleep(grace_seconds)
+        os._exit(3)
+
+    threading.Thread(target=watch, daemon=True).start()

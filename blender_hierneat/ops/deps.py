@@ -326,13 +326,13 @@ def wrap(text: str, width: int) -> list:
     return textwrap.wrap(text, width, break_long_words=True, break_on_hyphens=False) or [""]
 
 
-def wrap_width(context, margin: int = 36) -> int:
-    """Characters of label text that fit across the region as it is now (about 7 px a character;
-    the default sidebar, 229 px, holds 27)."""
+def wrap_width(context, margin: int = 56) -> int:
+    """Characters of label text that fit across the region as it is now, inside a box with an icon
+    (about 7.5 px a character; the default sidebar, 229 px, holds 23; measured on screenshots)."""
     region = getattr(context, "region", None)
     width = getattr(region, "width", 0) or 229
     scale = getattr(getattr(context.preferences, "system", None), "ui_scale", 1.0) or 1.0
-    return max(16, int((width - margin) / (7.0 * scale)))
+    return max(16, int((width - margin) / (7.5 * scale)))
 
 
 def draw_wrapped(layout, context, text: str, icon: str = "NONE", limit: int = 0) -> None:

@@ -141,7 +141,7 @@ def draw_job(box: bpy.types.UILayout, context: bpy.types.Context, job) -> None:
     if done:
         sub = box.column(align=True)
         for name, gens, best in done:
-            sub.label(text=f"{name} {gens} gen, best {_number(best)}", icon="CHECKMARK")
+            sub.label(text=f"{name}: {gens} gen, {_number(best)}", icon="CHECKMARK")
             sub.label(text=sparkline([b for _, b, _ in history.get(name, [])], wrap_width(context) - 4),
                       icon="BLANK1")
     icon = {"DONE": "CHECKMARK", "CANCELLED": "CANCEL", "FAILED": "ERROR"}.get(job.state, "INFO")

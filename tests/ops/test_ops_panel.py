@@ -132,7 +132,7 @@ def test_finished_modules_each_from_their_own_events():
     log = []
     panel.draw_training(RecordingLayout(log), bpy.context)
     labels = [x[1] for x in log if x[0] == "label"]
-    assert "posing 3 gen, best 410.5" in labels and "Generation 1/3" in labels and "Best 90.0" in labels
+    assert "posing: 3 gen, 410.5" in labels and "Generation 1/3" in labels and "Best 90.0" in labels
     training._history.clear()
 
 

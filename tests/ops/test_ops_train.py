@@ -84,7 +84,7 @@ def test_train_writes_events_and_a_controller_the_panel_adopts(tmp_path, setting
     log = []
     panel.draw_training(RecordingLayout(log), bpy.context)
     labels = " | ".join(x[1] for x in log if x[0] == "label")
-    assert "posing 1 gen, best" in labels and "standing 1 gen, best" in labels and "Elapsed" in labels
+    assert "posing: 1 gen, " in labels and "standing: 1 gen, " in labels and "Elapsed" in labels
     assert ("progress", "100%") in log
 
 

@@ -156,7 +156,7 @@ def script():
     xdotool("mousemove", ui.x + ui.width // 2, win.height - (ui.y + ui.height // 2))
     for _ in range(3):
         xdotool("keydown", "ctrl", "click", "5", "keyup", "ctrl")
-    xdotool("mousemove", 200, 600)                 # off the sidebar: no tooltip in the screenshots
+    xdotool("mousemove", 400, 250)                 # off the sidebar and the status bar: no tooltips in the screenshots
     for _ in range(10):
         yield
     screenshot("1_dependencies_missing.png")
@@ -202,7 +202,7 @@ def script():
     xdotool("mousemove", ui.x + ui.width // 2, win.height - (ui.y + ui.height // 2))
     for _ in range(12):
         xdotool("click", "5")
-    xdotool("mousemove", 200, 600)
+    xdotool("mousemove", 400, 250)
     # What Blender's own drawing costs on this machine, for comparison: idle, sidebar redraws, a report
     phase("idle")
     for _ in range(40):

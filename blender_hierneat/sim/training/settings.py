@@ -128,22 +128,33 @@ class TrainSettings:
         return _build(TaskSettings.from_dict, merged, f"tasks.{name}")
 
     def neat_settings(self, stage: Optional[str] = None) -> NeatSettings:
-        """The NEAT settings of a stage (module): defaults, then ``neat``, then ``module_neat[stage]``."""
+        """The NEAT settings of a stage: defaults, then ``neat``, then ``module_neat`` of its task."""
         d = dict(self.neat)
         if stage is not None:
-            d.update(self.module_neat.get(stage[len("baseline_"):] if stage.startswith("baseline_") else stage, {}))
+            d.update(self.module_neat.get(self.stage_task_name(stage), {}))
         d["pop_size"] = self.population
         return _build(NeatSettings.from_dict, {**NeatSettings().to_dict(), **d}, "neat")
 
-    def stages(self) -> list[tuple[str, int]]:
-        """(module name, generations) in training order."""
+    def stage_plan(self) -> list[tuple[str, str, int]]:
+        """(stage name, its task, generations) in training order: one stage per module, or for a
+        baseline one stage ``baseline_<last module>`` evolving that module's task from scratch over
+        all the modules' generations. The stage name is the trained module's name; its task is
+        looked up here, never parsed back out of the name."""
         if self.baseline:
             final = self.modules[-1]
-            return [(f"baseline_{final}", sum(self.generations[m] for m in self.modules))]
-        return [(m, self.generations[m]) for m in self.modules]
+            return [(f"baseline_{final}", final, sum(self.generations[m] for m in self.modules))]
+        return [(m, m, self.generations[m]) for m in self.modules]
+
+    def stages(self) -> list[tuple[str, int]]:
+        """(stage name, generations) in training order (see :meth:`stage_plan`)."""
+        return [(name, generations) for name, _, generations in self.stage_plan()]
+
+    def stage_task_name(self, stage: str) -> str:
+        """The task a stage (module) of this run evolves; a name that is no stage is taken as a task."""
+        return next((task for name, task, _ in self.stage_plan() if name == stage), stage)
 
     def stage_task(self, stage: str) -> TaskSettings:
-        return self.task(stage[len("baseline_"):] if stage.startswith("baseline_") else stage)
+        return self.task(self.stage_task_name(stage))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -60,7 +60,8 @@ def settings(n: int, seconds: float, generations: int = 1) -> TrainSettings:
     standing = {**default_task("standing").to_dict(), "seconds": seconds}
     return TrainSettings(modules=["posing", "standing"], population=n,
                          generations={"posing": 1, "standing": generations}, final_candidates=2,
-                         final_episodes=1, tasks={"posing": posing, "standing": standing})
+                         final_episodes=1, tasks={"posing": posing, "standing": standing},
+                         stop_at_targets=False)    # a target check is not part of a generation
 
 
 def capture(spec: RigSpec, n: int, seconds: float):
@@ -93,12 +94,12 @@ def median_time(fn, repeats: int) -> tuple[float, list]:
 
 def serial_part(spec: RigSpec, n: int, seconds: float, generations: int = 6) -> dict:
     """Seconds per generation outside evaluation (reproduction, speciation, bookkeeping), and genome sizes."""
-    eval_s = []
+    eval_s, eval_cpu = [], []
     sizes, nsizes = {}, {}
 
     class Free:
         def evaluate(self, frozen, genomes, task, seeds):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             rng = np.random.default_rng([g.key for g in genomes[:1]] + [len(genomes)])
             f = rng.uniform(0.0, 100.0, len(genomes))
             if task.name == "standing":
@@ -108,14 +109,16 @@ def serial_part(spec: RigSpec, n: int, seconds: float, generations: int = 6) -> 
                 nsizes[gen] = statistics.mean(len(json.dumps(network_form(g, t.layout.n_outputs),
                                                              separators=(",", ":"))) for g in genomes)
                 eval_s.append(time.perf_counter() - t0)      # all of this is outside the serial part
+                eval_cpu.append(time.process_time() - c0)
             return f
 
-    gens = []
+    gens, gen_cpu = [], []
 
     class Log(EventLog):
         def emit(self, type_, **f):
             if type_ == "generation" and f.get("module") == "standing":
                 gens.append(f["seconds"])
+                gen_cpu.append(time.process_time())
             return super().emit(type_, **f)
 
     # time reproduction and speciation inside the generation (wrapping the classes for this run only)
@@ -146,10 +149,14 @@ def serial_part(spec: RigSpec, n: int, seconds: float, generations: int = 6) -> 
         for name, (cls, fn) in originals.items():
             setattr(cls, name, fn)
     per_gen = [g - e for g, e in zip(gens, eval_s)]
+    # CPU time of this process between one generation's event and the next, minus the evaluator's:
+    # what the serial part costs whatever else the machine runs
+    per_gen_cpu = [b - a - e for a, b, e in zip(gen_cpu, gen_cpu[1:], eval_cpu[1:])]
     # the standing stage's calls are the last `generations` ones (speciate: one more, at creation)
     rep = parts["reproduce"][-generations:]
     spe = parts["speciate"][-generations:]
     return {"serial_s": statistics.median(per_gen[1:] or per_gen), "serial_all_s": per_gen,
+            "serial_cpu_s": statistics.median(per_gen_cpu) if per_gen_cpu else None,
             "reproduce_s": statistics.median(rep[1:] or rep), "speciate_s": statistics.median(spe[1:] or spe),
             "genome_json_bytes": {str(k): round(v) for k, v in sorted(sizes.items())},
             "network_json_bytes": {str(k): round(v) for k, v in sorted(nsizes.items())}}
@@ -505,10 +512,24 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the raw figures here")
     ap.add_argument("--from-json", help="only rewrite the report from raw figures saved with --json")
     ap.add_argument("--no-ray", action="store_true")
+    ap.add_argument("--serial-only", action="store_true",
+                    help="only the serial part (wall and CPU ms per genome) at --populations; print JSON, write nothing")
     ap.add_argument("--rigs", help="only these rigs (comma-separated)")
     ap.add_argument("--merge-into", metavar="JSON", help="re-measure rows (--rigs, --populations) and replace them "
                                                        "in these raw figures; the report lists them")
     a = ap.parse_args(argv)
+    if a.serial_only:
+        for rig in (a.rigs.split(",") if a.rigs else ["humanoid16"]):
+            spec = RigSpec.load(RIGS[rig])
+            for n in (int(p) for p in a.populations.split(",")):
+                load0 = os.getloadavg()[0]
+                r = serial_part(spec, n, 0.2)
+                print(json.dumps({"rig": rig, "n": n, "serial_ms_per_genome": round(r["serial_s"] / n * 1e3, 3),
+                                  "serial_cpu_ms_per_genome": round(r["serial_cpu_s"] / n * 1e3, 3),
+                                  "reproduce_ms_per_genome": round(r["reproduce_s"] / n * 1e3, 3),
+                                  "speciate_ms_per_genome": round(r["speciate_s"] / n * 1e3, 3),
+                                  "load_average": [round(load0, 2), round(os.getloadavg()[0], 2)]}), flush=True)
+        return 0
     if a.from_json:
         with open(a.from_json) as fh:
             m = json.load(fh)

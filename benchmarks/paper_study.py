@@ -489,6 +489,7 @@ def write_markdown(raw: dict, path: str) -> None:
     L.append("| seeds meeting all three targets | " + " | ".join(f"{S[n]['targets_all_met']} of {S[n]['seeds']}"
                                                              for n in names) + " |")
     L.append("| species (max over the run) | " + " | ".join(_q(S[n]["species_max"], "{:.0f}") for n in names) + " |")
+    L += comparison_lines(raw)
     L += ["", "![Figure 2 over seeds](paper_fig2.png)", "",
           "Figure 2 (`docs/paper_fig2.png`, made by the commands above): top, the best genome of every generation "
           "scored on the final task, against generation, against training time (the sum of generation times) and "
@@ -547,6 +548,7 @@ def write_markdown(raw: dict, path: str) -> None:
     for extra in raw.get("arm_settings", {}):
         L.append(f"\nArm `{extra}` overrides: `{json.dumps(raw['arm_settings'][extra])}`")
     L += [""]
+    L += json_markdown(os.path.join(os.path.dirname(path), "speciation_probe.json"))
     L += robustness_section(os.path.join(os.path.dirname(path), "robustness.json"))
     L += push_study_section(os.path.join(os.path.dirname(path), "push_study.json"))
     atomic_write_text(path, "\n".join(L) + "\n")
@@ -588,12 +590,40 @@ def robustness_section(path: str) -> list:
     return L
 
 
-def push_study_section(path: str) -> list:
+def json_markdown(path: str) -> list:
+    """The markdown lines another study script kept in its raw-figures JSON (none if it has not run)."""
     if not os.path.exists(path):
         return []
     with open(path, encoding="utf-8") as fh:
-        ps = json.load(fh)
-    return ps.get("markdown", [])
+        return json.load(fh).get("markdown", [])
+
+
+push_study_section = json_markdown
+
+
+def comparison_lines(raw: dict) -> list:
+    """The hierarchy against each other arm, seed by seed, on the final task."""
+    L = []
+    pairs = [(s["arms"]["hierarchy"], s["arms"][n], n) for s in raw["seeds"] if "hierarchy" in s["arms"]
+             for n in s["arms"] if n != "hierarchy"]
+    for name in dict.fromkeys(n for _, _, n in pairs):
+        hs = [(h, o) for h, o, n in pairs if n == name]
+        h_end = [h["generations"][-1]["final_task"] for h, _ in hs]
+        o_end = [o["generations"][-1]["final_task"] for _, o in hs]
+        o_at = []
+        for h, o in hs:
+            t = sum(g["seconds"] for g in h["generations"])
+            ts = np.cumsum([g["seconds"] for g in o["generations"]])
+            k = int(np.searchsorted(ts, t, side="right")) - 1
+            o_at.append(o["generations"][k]["final_task"] if k >= 0 else 0.0)
+        ahead_end = sum(1 for a, b in zip(h_end, o_end) if a > b)
+        ahead_at = sum(1 for a, b in zip(h_end, o_at) if a > b)
+        L += ["", f"**Hierarchy vs {name}** on the final task (fitness / max, {len(hs)} seeds): the hierarchy ends at "
+              f"{np.median(h_end):.3f} (median; seeds {', '.join(f'{x:.3f}' for x in h_end)}); {name} at the same "
+              f"training time {np.median(o_at):.3f} ({', '.join(f'{x:.3f}' for x in o_at)}) and at the end of its "
+              f"longer run {np.median(o_end):.3f} ({', '.join(f'{x:.3f}' for x in o_end)}). The hierarchy is ahead in "
+              f"{ahead_at} of {len(hs)} seeds at equal time and in {ahead_end} of {len(hs)} against {name}'s whole run."]
+    return L
 
 
 # ---------------------------------------------------------------- main

@@ -585,6 +585,17 @@ def robustness_section(path: str) -> list:
     for k in ("inside", "outside"):
         L.append(f"| {k} the trained range | {s[k]['targets']} | {100 * s[k]['median_m']:.1f} cm | "
                  f"{100 * s[k]['p90_m']:.1f} cm | {s[k]['falls']} |")
+    L += ["", "By distance, for targets in the trained directions (azimuth and elevation inside the trained range):", "",
+          "| distance (m) | " + " | ".join(f"{d:.2f}" for d in sorted({c["distance_m"] for c in rob["reach"]["cells"]}))
+          + " |", "|---" * (1 + len({c["distance_m"] for c in rob["reach"]["cells"]})) + "|"]
+    med, p90 = [], []
+    for d in sorted({c["distance_m"] for c in rob["reach"]["cells"]}):
+        e = [c["error_m"] for c in rob["reach"]["cells"] if c["distance_m"] == d and not c["fell"]
+             and tr["azimuth_deg"][0] <= c["azimuth_deg"] <= tr["azimuth_deg"][1]
+             and tr["elevation_deg"][0] <= c["elevation_deg"] <= tr["elevation_deg"][1]]
+        med.append(f"{100 * np.median(e):.1f}" if e else "–")
+        p90.append(f"{100 * np.percentile(e, 90):.1f}" if e else "–")
+    L += ["| median error (cm) | " + " | ".join(med) + " |", "| 90th percentile (cm) | " + " | ".join(p90) + " |"]
     L.append(f"\nMeasured in {rob['seconds']['pushes']:.0f} s (pushes) and {rob['seconds']['reach']:.0f} s (reach) "
              f"at load average {rob['loadavg'][0]}.\n")
     return L

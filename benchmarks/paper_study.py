@@ -463,6 +463,8 @@ def write_markdown(raw: dict, path: str) -> None:
          "## Setup", "",
          f"- Seeds {', '.join(str(s['seed']) for s in raw['seeds'])}; **budget: {raw['budget_label']}**. "
          f"{'This is the default training budget.' if raw['full'] else 'This is a reduced budget (the default is population 100, 30/50/80 generations: `--full`), the same for both approaches, chosen so that the study fits a shared 2-core machine; absolute fitness is lower than with the full budget.'}",
+         *([f"- Training settings changed for every arm: `{json.dumps(raw['base_overrides'])}`."]
+           if raw.get("base_overrides") else []),
          "- The baseline runs after the hierarchy of the same seed, for at least the hierarchy's generations, its "
          f"wall time (sum of generation times) and its CPU time, and at most {BASELINE_CAP}x its generations.",
          f"- Every generation's best genome (with the modules frozen under it, all on) is scored on the final task "
@@ -682,6 +684,8 @@ def main(argv=None) -> int:
     ap.add_argument("--full", action="store_true", help="the default training budget (population 100, 30/50/80)")
     ap.add_argument("--arm", action="append", default=[], metavar="NAME=SETTINGS.json",
                     help="an extra hierarchical arm: the study's settings plus these overrides")
+    ap.add_argument("--base", metavar="SETTINGS.json",
+                    help="overrides of the default TrainSettings for every arm (e.g. a smaller final choice)")
     ap.add_argument("--arms-only", action="store_true",
                     help="run only the --arm arms (merge with the main study's JSON by --from-json)")
     ap.add_argument("--score-episodes", type=int, default=3)
@@ -701,6 +705,11 @@ def main(argv=None) -> int:
         atomic_write_text(a.json, json.dumps({**raw, "summary": summary(raw)}, indent=1) + "\n")
     else:
         base = TrainSettings()
+        base_overrides = {}
+        if a.base:
+            with open(a.base, encoding="utf-8") as fh:
+                base_overrides = json.load(fh)
+            base = TrainSettings.from_dict(with_overrides(base.to_dict(), base_overrides))
         if not a.full:
             base.population = a.population
             base.generations = parse_generations(a.generations)
@@ -723,7 +732,7 @@ def main(argv=None) -> int:
                "budget_label": f"population {base.population}, "
                                f"{'/'.join(str(gens[m]) for m in base.modules)} generations "
                                f"({'/'.join(base.modules)})",
-               "arms": [n for n, _ in arms], "arm_settings": arm_settings,
+               "arms": [n for n, _ in arms], "arm_settings": arm_settings, "base_overrides": base_overrides,
                "score_episodes": a.score_episodes, "check_every": a.check_every, "check_trials": a.check_trials,
                "final_trials": a.final_trials,
                "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.python_version()}",

@@ -13,6 +13,16 @@ from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 from blender_hierneat.ops import panel  # noqa: E402
 
 
+@pytest.fixture(autouse=True)
+def no_followed_job_history():
+    """The module history belongs to the followed job; these tests set the panel state by hand."""
+    from blender_hierneat.ops import training
+
+    training._history.clear()
+    yield
+    training._history.clear()
+
+
 class FakeOperatorProps:
     def __init__(self, idname):
         op = getattr(bpy.ops.hierneat, idname.split(".", 1)[1])

@@ -41,3 +41,26 @@ def test_the_baseline_clock_stops_a_run_as_its_cap_does():
                       final_candidates=1, final_episodes=1)
     ctl = Trainer(spec, s, workers=1, time_limit_s=0.0).run()
     assert len(ctl.modules[0].history) == 1      # one generation, then the clock
+
+
+def test_a_reaching_check_that_misses_its_reach_target_skips_the_standing_episodes():
+    from blender_hierneat.sim.training.events import EventLog, target_line
+    from blender_hierneat.sim.training.trainer import Trainer
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    s = TrainSettings(modules=["posing", "reaching"], population=8, generations={"posing": 1, "reaching": 1},
+                      validation_trials=2, final_candidates=1, final_episodes=1)
+    done = []
+
+    class Log(EventLog):
+        def emit(self, type_, **f):
+            if type_ == "module_done":
+                done.append(f)
+            return super().emit(type_, **f)
+
+    Trainer(spec, s, workers=1, events=Log(progress=False)).run()
+    reaching = done[-1]
+    assert reaching["module"] == "reaching" and not reaching["target_met"]
+    assert reaching["figures"]["reach_error_m"] > 0.05       # one generation does not reach
+    assert "standing_survival" not in reaching["figures"]
+    assert "standing_survival not measured >= 0.9" in target_line(reaching)

@@ -131,7 +131,8 @@ def target_line(ev: dict) -> str:
             continue
         op = ">=" if k == "standing_survival" else "<="
         spare = f" + {target['margin_se']:g} s.e." if k == "standing_survival" and target.get("margin_se") else ""
-        parts.append(f"{k} {figs.get(k)} {op} {v}{spare}")
+        value = figs.get(k, "not measured")
+        parts.append(f"{k} {value} {op} {v}{spare}")
     if "standing_survival" in target and "pd_only_standing_survival" in figs:
         parts.append(f"PD alone {figs['pd_only_standing_survival']}")
     verdict = "target met at generation" if ev.get("target_met") else "target NOT met in"

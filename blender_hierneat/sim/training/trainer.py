@@ -244,16 +244,23 @@ class Trainer:
             figures = posing_figures(self.runner, net, task, seeds)
             target = {"posing_rms_rad": targets["posing_rms_rad"]}
         else:
-            # standing, and reaching (which must not undo standing): pushed episodes vs PD alone
-            stand_task = task if task.name == "standing" else next(
-                (m.task for m in self.frozen if m.task.name == "standing"), s.task("standing"))
-            stand_seeds = [derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
-            figures = standing_figures(self.runner, net, stand_task, stand_seeds, pd_baseline=False)
-            figures["pd_only_standing_survival"] = self._pd_only_survival(stand_task, stand_seeds)
+            # standing, and reaching (which must not undo standing): pushed episodes vs PD alone.
+            # Reaching is measured first; while it misses, the standing episodes are not run (they
+            # cannot make the target met; measured: they were 40 % of a reaching check)
+            figures = {}
             target = {"standing_survival": targets["standing_survival"], "margin_se": s.target_margin_se}
             if task.name == "reaching":
                 figures.update(reaching_figures(self.runner, net, task, seeds))
                 target.update(reach_error_m=targets["reach_error_m"], reach_falls=targets["reach_falls"])
+            reach_ok = task.name != "reaching" or (
+                figures["reach_error_m"] is not None and figures["reach_error_m"] <= targets["reach_error_m"]
+                and figures["reach_falls"] <= targets["reach_falls"])
+            if reach_ok:
+                stand_task = task if task.name == "standing" else next(
+                    (m.task for m in self.frozen if m.task.name == "standing"), s.task("standing"))
+                stand_seeds = [derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
+                figures.update(standing_figures(self.runner, net, stand_task, stand_seeds, pd_baseline=False))
+                figures["pd_only_standing_survival"] = self._pd_only_survival(stand_task, stand_seeds)
         met = target_met(task.name, figures, targets, trials=n, margin_se=s.target_margin_se)
         return {"met": bool(met), "figures": figures, "target": target,
                 "generations_run": self.evolution.generation}

@@ -119,6 +119,30 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
     gc = _genome_config(config)
     if genome_type is None:
         raise ControllerError("genome_from_dict needs a neat.Config (with genome_type)")
+    g, fitness = _check_genome_header(d, gc, max_genes)
+    genome = genome_type(d["key"])
+    genome.fitness = fitness
+    output_keys = set(gc.output_keys)
+    for i, nd in enumerate(d["nodes"]):
+        k, ng = _parse_node(nd, i, g, gc, genome.nodes, output_keys)
+        genome.nodes[k] = ng
+    absent = sorted(output_keys - set(genome.nodes))
+    if absent:
+        raise ControllerError(f"{g}: output node(s) {absent[:10]} missing "
+                              f"(layout has {gc.num_outputs} outputs)")
+    for i, cd in enumerate(d["connections"]):
+        cg = _parse_connection(cd, i, g, gc, genome, output_keys)
+        genome.connections[cg.key] = cg
+    cycle = find_cycle(genome.connections)
+    if cycle is not None:
+        path = " -> ".join(str(n) for n in cycle)
+        raise ControllerError(f"{g}: connections form a cycle {path} (feed-forward genomes "
+                              f"must be acyclic, disabled connections included)")
+    return genome
+
+
+def _check_genome_header(d, gc, max_genes: int):
+    """The genome's fields, key, layout and size; returns (its name for messages, its fitness)."""
     if not isinstance(d, dict):
         raise ControllerError(f"genome: expected a JSON object, got {type(d).__name__}")
     allowed = {"key", "fitness", "num_inputs", "num_outputs", "nodes", "connections"}
@@ -132,8 +156,7 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
     if not is_int(gkey):
         raise ControllerError(f"genome: key must be an int, got {gkey!r}")
     g = f"genome {gkey}"
-    n_in, n_out = gc.num_inputs, gc.num_outputs
-    for name, want in (("num_inputs", n_in), ("num_outputs", n_out)):
+    for name, want in (("num_inputs", gc.num_inputs), ("num_outputs", gc.num_outputs)):
         if name in d and d[name] != want:
             raise ControllerError(f"{g}: {name} is {d[name]!r}, the layout needs {want}")
     nodes, conns = d["nodes"], d["connections"]
@@ -142,93 +165,86 @@ def genome_from_dict(d, config, *, max_genes: int = MAX_GENES):
     if len(nodes) + len(conns) > max_genes:
         raise ControllerError(f"{g}: {len(nodes) + len(conns)} genes exceed the limit of {max_genes}")
     fitness = d.get("fitness")
-    if fitness is not None:
-        fitness = _finite(fitness, f"{g} fitness")
+    return g, (None if fitness is None else _finite(fitness, f"{g} fitness"))
 
-    genome = genome_type(gkey)
-    genome.fitness = fitness
+
+def _parse_node(nd, i: int, g: str, gc, seen, output_keys: set):
+    """(key, node gene) of node dict ``nd`` (the ``i``-th); ``seen``: the nodes parsed so far."""
+    if not isinstance(nd, dict):
+        raise ControllerError(f"{g} node #{i}: expected a JSON object")
+    k = nd.get("key")
+    if not is_int(k):
+        raise ControllerError(f"{g} node #{i}: key must be an int, got {k!r}")
+    where = f"{g} node {k}"
+    if k < 0:
+        raise ControllerError(f"{where}: negative keys are input pins, which are implicit")
+    if k in seen:
+        raise ControllerError(f"{where}: duplicate node")
     node_attrs = gc.node_gene_type._gene_attributes
     node_fields = {"key"} | {a.name for a in node_attrs}
-    output_keys = set(gc.output_keys)
-    for i, nd in enumerate(nodes):
-        if not isinstance(nd, dict):
-            raise ControllerError(f"{g} node #{i}: expected a JSON object")
-        k = nd.get("key")
-        if not is_int(k):
-            raise ControllerError(f"{g} node #{i}: key must be an int, got {k!r}")
-        where = f"{g} node {k}"
-        if k < 0:
-            raise ControllerError(f"{where}: negative keys are input pins, which are implicit")
-        if k in genome.nodes:
-            raise ControllerError(f"{where}: duplicate node")
-        if set(nd) != node_fields:
-            raise ControllerError(f"{where}: fields must be {sorted(node_fields)}, "
-                                  f"got {sorted(nd)}")
-        ng = gc.node_gene_type(k)
-        for a in node_attrs:
-            v = nd[a.name]
-            if a.name == "activation":
-                if not isinstance(v, str) or not gc.activation_defs.is_valid(v):
-                    raise ControllerError(f"{where}: unknown activation {v!r}")
-            elif a.name == "aggregation":
-                if not isinstance(v, str) or not gc.aggregation_function_defs.is_valid(v):
-                    raise ControllerError(f"{where}: unknown aggregation {v!r}")
-                if v != "sum":
-                    raise ControllerError(f"{where}: unsupported aggregation {v!r} (only 'sum')")
-            elif isinstance(a, FloatAttribute):
-                v = _finite(v, f"{where} {a.name}")
-            elif isinstance(a, BoolAttribute) and not isinstance(v, bool):
-                raise ControllerError(f"{where}: {a.name} must be true/false, got {v!r}")
-            elif isinstance(a, StringAttribute) and not isinstance(v, str):
-                raise ControllerError(f"{where}: {a.name} must be a string, got {v!r}")
-            setattr(ng, a.name, v)
-        if k in output_keys:
-            for name, want in OUTPUT_NODE_ATTRIBUTES.items():
-                if getattr(ng, name) != want:
-                    raise ControllerError(f"{where}: output node {name} must be {want!r}, "
-                                          f"got {getattr(ng, name)!r}")
-        genome.nodes[k] = ng
-    absent = sorted(output_keys - set(genome.nodes))
-    if absent:
-        raise ControllerError(f"{g}: output node(s) {absent[:10]} missing "
-                              f"(layout has {n_out} outputs)")
+    if set(nd) != node_fields:
+        raise ControllerError(f"{where}: fields must be {sorted(node_fields)}, "
+                              f"got {sorted(nd)}")
+    ng = gc.node_gene_type(k)
+    for a in node_attrs:
+        setattr(ng, a.name, _node_attribute(a, nd[a.name], where, gc))
+    if k in output_keys:
+        for name, want in OUTPUT_NODE_ATTRIBUTES.items():
+            if getattr(ng, name) != want:
+                raise ControllerError(f"{where}: output node {name} must be {want!r}, "
+                                      f"got {getattr(ng, name)!r}")
+    return k, ng
 
-    for i, cd in enumerate(conns):
-        if not isinstance(cd, dict):
-            raise ControllerError(f"{g} connection #{i}: expected a JSON object")
-        a, b = cd.get("in"), cd.get("out")
-        if not is_int(a) or not is_int(b):
-            raise ControllerError(f"{g} connection #{i}: in/out must be ints, got {a!r}, {b!r}")
-        where = f"{g} connection {a}->{b}"
-        if set(cd) != set(_CONN_FIELDS):
-            raise ControllerError(f"{where}: fields must be {sorted(_CONN_FIELDS)}, got {sorted(cd)}")
-        if (a, b) in genome.connections:
-            raise ControllerError(f"{where}: duplicate connection")
-        if b < 0:
-            raise ControllerError(f"{where}: connection into input pin {b}")
-        if b not in genome.nodes:
-            raise ControllerError(f"{where}: dangling, target node {b} does not exist")
-        if a < 0:
-            if -a > n_in:
-                raise ControllerError(f"{where}: dangling, input pin {a} does not exist "
-                                      f"(layout has {n_in} inputs)")
-        elif a not in genome.nodes:
-            raise ControllerError(f"{where}: dangling, source node {a} does not exist")
-        elif a in output_keys:
-            raise ControllerError(f"{where}: connection out of output node {a}")
-        inn = cd["innovation"]
-        if not is_int(inn) or inn < 0:
-            raise ControllerError(f"{where}: innovation must be an int >= 0, got {inn!r}")
-        if not isinstance(cd["enabled"], bool):
-            raise ControllerError(f"{where}: enabled must be true/false, got {cd['enabled']!r}")
-        cg = gc.connection_gene_type((a, b), innovation=inn)
-        cg.weight = _finite(cd["weight"], f"{where} weight")
-        cg.enabled = cd["enabled"]
-        genome.connections[(a, b)] = cg
 
-    cycle = find_cycle(genome.connections)
-    if cycle is not None:
-        path = " -> ".join(str(n) for n in cycle)
-        raise ControllerError(f"{g}: connections form a cycle {path} (feed-forward genomes "
-                              f"must be acyclic, disabled connections included)")
-    return genome
+def _node_attribute(a, v, where: str, gc):
+    """Node attribute ``a``'s value ``v``, checked for its kind."""
+    if a.name == "activation":
+        if not isinstance(v, str) or not gc.activation_defs.is_valid(v):
+            raise ControllerError(f"{where}: unknown activation {v!r}")
+    elif a.name == "aggregation":
+        if not isinstance(v, str) or not gc.aggregation_function_defs.is_valid(v):
+            raise ControllerError(f"{where}: unknown aggregation {v!r}")
+        if v != "sum":
+            raise ControllerError(f"{where}: unsupported aggregation {v!r} (only 'sum')")
+    elif isinstance(a, FloatAttribute):
+        v = _finite(v, f"{where} {a.name}")
+    elif isinstance(a, BoolAttribute) and not isinstance(v, bool):
+        raise ControllerError(f"{where}: {a.name} must be true/false, got {v!r}")
+    elif isinstance(a, StringAttribute) and not isinstance(v, str):
+        raise ControllerError(f"{where}: {a.name} must be a string, got {v!r}")
+    return v
+
+
+def _parse_connection(cd, i: int, g: str, gc, genome, output_keys: set):
+    """The connection gene of connection dict ``cd`` (the ``i``-th) between nodes of ``genome``."""
+    if not isinstance(cd, dict):
+        raise ControllerError(f"{g} connection #{i}: expected a JSON object")
+    a, b = cd.get("in"), cd.get("out")
+    if not is_int(a) or not is_int(b):
+        raise ControllerError(f"{g} connection #{i}: in/out must be ints, got {a!r}, {b!r}")
+    where = f"{g} connection {a}->{b}"
+    if set(cd) != set(_CONN_FIELDS):
+        raise ControllerError(f"{where}: fields must be {sorted(_CONN_FIELDS)}, got {sorted(cd)}")
+    if (a, b) in genome.connections:
+        raise ControllerError(f"{where}: duplicate connection")
+    if b < 0:
+        raise ControllerError(f"{where}: connection into input pin {b}")
+    if b not in genome.nodes:
+        raise ControllerError(f"{where}: dangling, target node {b} does not exist")
+    if a < 0:
+        if -a > gc.num_inputs:
+            raise ControllerError(f"{where}: dangling, input pin {a} does not exist "
+                                  f"(layout has {gc.num_inputs} inputs)")
+    elif a not in genome.nodes:
+        raise ControllerError(f"{where}: dangling, source node {a} does not exist")
+    elif a in output_keys:
+        raise ControllerError(f"{where}: connection out of output node {a}")
+    inn = cd["innovation"]
+    if not is_int(inn) or inn < 0:
+        raise ControllerError(f"{where}: innovation must be an int >= 0, got {inn!r}")
+    if not isinstance(cd["enabled"], bool):
+        raise ControllerError(f"{where}: enabled must be true/false, got {cd['enabled']!r}")
+    cg = gc.connection_gene_type((a, b), innovation=inn)
+    cg.weight = _finite(cd["weight"], f"{where} weight")
+    cg.enabled = cd["enabled"]
+    return cg

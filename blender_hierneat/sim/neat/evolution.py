@@ -222,51 +222,9 @@ class Evolution:
         Raises ControllerError on any inconsistency (format, layout, settings, genomes,
         species references, counters that would reuse keys, RNG state).
         """
-        if not isinstance(d, dict) or d.get("format") != STATE_FORMAT:
-            raise ControllerError(f"evolution state: format must be {STATE_FORMAT!r}")
-        expected = {"format", "num_inputs", "num_outputs", "settings", "generation", "rng",
-                    "next_node_key", "reproduction", "species_set", "population", "best_genome"}
-        if set(d) != expected:
-            raise ControllerError(f"evolution state: fields must be {sorted(expected)}, "
-                                  f"got {sorted(d)}")
-        gconf = config.genome_config
-        if (d["num_inputs"], d["num_outputs"]) != (gconf.num_inputs, gconf.num_outputs):
-            raise ControllerError(
-                f"evolution state: layout {d['num_inputs']}x{d['num_outputs']} differs from "
-                f"the config's {gconf.num_inputs}x{gconf.num_outputs}")
-        settings = getattr(config, "settings", None)
-        if d["settings"] is not None and settings is not None:
-            try:
-                saved = NeatSettings.from_dict(d["settings"])
-            except (TypeError, ValueError) as e:
-                raise ControllerError(f"evolution state: settings: {e}") from None
-            if saved != settings:
-                diff = sorted(k for k, v in saved.to_dict().items() if settings.to_dict()[k] != v)
-                raise ControllerError(f"evolution state: settings differ from the config's: {diff}")
-        if not is_int(d["generation"]) or d["generation"] < 0:
-            raise ControllerError("evolution state: generation must be an int >= 0")
-
-        rng = d["rng"]
-        try:
-            state = (rng["version"], tuple(rng["state"]), _opt_finite(rng["gauss_next"], "rng"))
-            if not all(is_int(v) for v in state[1]):
-                raise ValueError("non-int in state")
-            probe = random.Random()
-            probe.setstate(state)
-        except (TypeError, ValueError, KeyError, OverflowError) as e:
-            raise ControllerError(f"evolution state: invalid rng state ({e})") from None
-
-        if not isinstance(d["population"], list):
-            raise ControllerError("evolution state: population must be a list of genomes")
-        population = {}
-        for gd in d["population"]:
-            g = genome_from_dict(gd, config)
-            if g.key in population:
-                raise ControllerError(f"evolution state: duplicate genome {g.key}")
-            population[g.key] = g
-        if not population:
-            raise ControllerError("evolution state: empty population")
-
+        _check_state_header(d, config)
+        state = _rng_state(d["rng"])
+        population = _population(d["population"], config)
         nnk = d["next_node_key"]
         max_node = max((k for g in population.values() for k in g.nodes), default=-1)
         if nnk is not None and (not is_int(nnk) or nnk <= max_node):
@@ -276,70 +234,130 @@ class Evolution:
         evo.generation = d["generation"]
         evo.population = population
 
-        rs = d["reproduction"]
-        try:
-            if not (is_int(rs["next_genome_key"]) and rs["next_genome_key"] > max(population)):
-                raise ValueError(f"next_genome_key {rs['next_genome_key']!r} must exceed every "
-                                 f"genome key ({max(population)})")
-            max_inn = max((c.innovation for g in population.values()
-                           for c in g.connections.values()), default=0)
-            if not (is_int(rs["innovation_counter"]) and rs["innovation_counter"] >= max_inn):
-                raise ValueError(f"innovation_counter {rs['innovation_counter']!r} is below "
-                                 f"an innovation in use ({max_inn})")
-            for k, parents in rs["ancestors"]:
-                if not is_int(k) or not all(is_int(p) for p in parents):
-                    raise ValueError(f"bad ancestors entry {k!r}")
-            for a, b, t, n in rs["generation_innovations"]:
-                if not (is_int(a) and is_int(b) and isinstance(t, str) and is_int(n)):
-                    raise ValueError(f"bad generation_innovations entry {[a, b, t, n]!r}")
-            evo.reproduction.set_state(rs)
-        except (TypeError, ValueError, KeyError) as e:
-            raise ControllerError(f"evolution state: reproduction: {e}") from None
-
-        ss = d["species_set"]
-        try:
-            sset = evo.species
-            seen = {}
-            for sd in ss["species"]:
-                sid = sd["key"]
-                if not is_int(sid) or sid in sset.species:
-                    raise ValueError(f"bad or duplicate species key {sid!r}")
-                s = Species(sid, sd["created"])
-                if not (is_int(sd["created"]) and is_int(sd["last_improved"])):
-                    raise ValueError(f"species {sid}: created/last_improved must be ints")
-                s.last_improved = sd["last_improved"]
-                members = {}
-                for gid in sd["members"]:
-                    if gid not in population or gid in seen:
-                        raise ValueError(f"species {sid}: member {gid!r} is not a population "
-                                         f"genome or is in two species")
-                    members[gid] = population[gid]
-                    seen[gid] = sid
-                rep = sd["representative"]
-                if rep not in members:
-                    raise ValueError(f"species {sid}: representative {rep!r} is not a member")
-                s.update(population[rep], members)
-                s.fitness = _opt_finite(sd["fitness"], f"species {sid} fitness")
-                s.adjusted_fitness = _opt_finite(sd["adjusted_fitness"], f"species {sid} adjusted_fitness")
-                s.fitness_history = [_opt_finite(v, f"species {sid} history") for v in sd["fitness_history"]]
-                if None in s.fitness_history:
-                    raise ValueError(f"species {sid}: null in fitness_history")
-                sset.species[sid] = s
-            if set(seen) != set(population):
-                raise ValueError("every population genome must be in exactly one species")
-            g2s = {g: s for g, s in ss["genome_to_species"]}
-            if g2s != seen:
-                raise ValueError("genome_to_species disagrees with the species members")
-            sset.genome_to_species = {g: s for g, s in ss["genome_to_species"]}
-            nsk = ss["next_species_key"]
-            if not is_int(nsk) or nsk <= max(sset.species, default=0):
-                raise ValueError(f"next_species_key {nsk!r} must exceed every species key")
-            sset.indexer = count(nsk)
-        except (TypeError, ValueError, KeyError) as e:
-            raise ControllerError(f"evolution state: species: {e}") from None
-
+        _restore_reproduction(evo, d["reproduction"], population)
+        _restore_species(evo.species, d["species_set"], population)
         if d["best_genome"] is not None:
             evo.best_genome = genome_from_dict(d["best_genome"], config)
             if evo.best_genome.fitness is None:
                 raise ControllerError("evolution state: best_genome has no fitness")
         return evo
+
+
+def _check_state_header(d, config) -> None:
+    """Format, fields, layout, settings and generation of an evolution state."""
+    if not isinstance(d, dict) or d.get("format") != STATE_FORMAT:
+        raise ControllerError(f"evolution state: format must be {STATE_FORMAT!r}")
+    expected = {"format", "num_inputs", "num_outputs", "settings", "generation", "rng",
+                "next_node_key", "reproduction", "species_set", "population", "best_genome"}
+    if set(d) != expected:
+        raise ControllerError(f"evolution state: fields must be {sorted(expected)}, "
+                              f"got {sorted(d)}")
+    gconf = config.genome_config
+    if (d["num_inputs"], d["num_outputs"]) != (gconf.num_inputs, gconf.num_outputs):
+        raise ControllerError(
+            f"evolution state: layout {d['num_inputs']}x{d['num_outputs']} differs from "
+            f"the config's {gconf.num_inputs}x{gconf.num_outputs}")
+    settings = getattr(config, "settings", None)
+    if d["settings"] is not None and settings is not None:
+        try:
+            saved = NeatSettings.from_dict(d["settings"])
+        except (TypeError, ValueError) as e:
+            raise ControllerError(f"evolution state: settings: {e}") from None
+        if saved != settings:
+            diff = sorted(k for k, v in saved.to_dict().items() if settings.to_dict()[k] != v)
+            raise ControllerError(f"evolution state: settings differ from the config's: {diff}")
+    if not is_int(d["generation"]) or d["generation"] < 0:
+        raise ControllerError("evolution state: generation must be an int >= 0")
+
+
+def _rng_state(rng):
+    """The random.Random state saved in ``rng``, checked by restoring it into a probe."""
+    try:
+        state = (rng["version"], tuple(rng["state"]), _opt_finite(rng["gauss_next"], "rng"))
+        if not all(is_int(v) for v in state[1]):
+            raise ValueError("non-int in state")
+        probe = random.Random()
+        probe.setstate(state)
+    except (TypeError, ValueError, KeyError, OverflowError) as e:
+        raise ControllerError(f"evolution state: invalid rng state ({e})") from None
+    return state
+
+
+def _population(genomes, config) -> dict:
+    """key -> genome of the saved population (in its order), each validated."""
+    if not isinstance(genomes, list):
+        raise ControllerError("evolution state: population must be a list of genomes")
+    population = {}
+    for gd in genomes:
+        g = genome_from_dict(gd, config)
+        if g.key in population:
+            raise ControllerError(f"evolution state: duplicate genome {g.key}")
+        population[g.key] = g
+    if not population:
+        raise ControllerError("evolution state: empty population")
+    return population
+
+
+def _restore_reproduction(evo, rs, population) -> None:
+    """The reproduction counters and ancestry, checked against the population's keys."""
+    try:
+        if not (is_int(rs["next_genome_key"]) and rs["next_genome_key"] > max(population)):
+            raise ValueError(f"next_genome_key {rs['next_genome_key']!r} must exceed every "
+                             f"genome key ({max(population)})")
+        max_inn = max((c.innovation for g in population.values()
+                       for c in g.connections.values()), default=0)
+        if not (is_int(rs["innovation_counter"]) and rs["innovation_counter"] >= max_inn):
+            raise ValueError(f"innovation_counter {rs['innovation_counter']!r} is below "
+                             f"an innovation in use ({max_inn})")
+        for k, parents in rs["ancestors"]:
+            if not is_int(k) or not all(is_int(p) for p in parents):
+                raise ValueError(f"bad ancestors entry {k!r}")
+        for a, b, t, n in rs["generation_innovations"]:
+            if not (is_int(a) and is_int(b) and isinstance(t, str) and is_int(n)):
+                raise ValueError(f"bad generation_innovations entry {[a, b, t, n]!r}")
+        evo.reproduction.set_state(rs)
+    except (TypeError, ValueError, KeyError) as e:
+        raise ControllerError(f"evolution state: reproduction: {e}") from None
+
+
+def _restore_species(sset, ss, population) -> None:
+    """The species set: members, representatives, fitness memory and the species key counter."""
+    try:
+        seen = {}
+        for sd in ss["species"]:
+            sid = sd["key"]
+            if not is_int(sid) or sid in sset.species:
+                raise ValueError(f"bad or duplicate species key {sid!r}")
+            s = Species(sid, sd["created"])
+            if not (is_int(sd["created"]) and is_int(sd["last_improved"])):
+                raise ValueError(f"species {sid}: created/last_improved must be ints")
+            s.last_improved = sd["last_improved"]
+            members = {}
+            for gid in sd["members"]:
+                if gid not in population or gid in seen:
+                    raise ValueError(f"species {sid}: member {gid!r} is not a population "
+                                     f"genome or is in two species")
+                members[gid] = population[gid]
+                seen[gid] = sid
+            rep = sd["representative"]
+            if rep not in members:
+                raise ValueError(f"species {sid}: representative {rep!r} is not a member")
+            s.update(population[rep], members)
+            s.fitness = _opt_finite(sd["fitness"], f"species {sid} fitness")
+            s.adjusted_fitness = _opt_finite(sd["adjusted_fitness"], f"species {sid} adjusted_fitness")
+            s.fitness_history = [_opt_finite(v, f"species {sid} history") for v in sd["fitness_history"]]
+            if None in s.fitness_history:
+                raise ValueError(f"species {sid}: null in fitness_history")
+            sset.species[sid] = s
+        if set(seen) != set(population):
+            raise ValueError("every population genome must be in exactly one species")
+        g2s = {g: s for g, s in ss["genome_to_species"]}
+        if g2s != seen:
+            raise ValueError("genome_to_species disagrees with the species members")
+        sset.genome_to_species = {g: s for g, s in ss["genome_to_species"]}
+        nsk = ss["next_species_key"]
+        if not is_int(nsk) or nsk <= max(sset.species, default=0):
+            raise ValueError(f"next_species_key {nsk!r} must exceed every species key")
+        sset.indexer = count(nsk)
+    except (TypeError, ValueError, KeyError) as e:
+        raise ControllerError(f"evolution state: species: {e}") from None

@@ -16,6 +16,7 @@ import bpy
 from ..sim.rig.spec import ROLE_NAMES
 from ..sim.training.jobs import can_resume
 from .baking import draw_bake
+from .preview import shown as preview_shown
 from .pushes import draw_pushes
 from .deps import draw_wrapped, wrap_width  # noqa: F401 - wrap_width: the tests measure labels with it
 from .props import MODULES
@@ -99,6 +100,7 @@ def draw_training(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
     col.prop(tr, "population")
     col.prop(tr, "generations")
     col.prop(tr, "seed")
+    layout.prop(tr, "preview")
     if running:
         row = layout.row()
         row.enabled = not job.cancelling
@@ -112,6 +114,10 @@ def draw_training(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
             op.resume = job.folder
     if job.state != "IDLE":
         draw_job(layout.box(), context, job)
+    if tr.preview and preview_shown():
+        s = preview_shown()
+        draw_wrapped(layout, context, f"Preview: {s.get('module')} gen {s.get('generations')}, "
+                                      f"{s.get('description', '')}", icon="GHOST_ENABLED")
 
 
 def draw_job(box: bpy.types.UILayout, context: bpy.types.Context, job) -> None:

@@ -123,6 +123,10 @@ class HIERNEAT_PG_training(bpy.types.PropertyGroup):
     generations: IntProperty(name="Generations", default=0, min=0, soft_max=500,
                              description="Generations per module; 0: the trainer's per-module budgets")
     seed: IntProperty(name="Seed", default=1, min=0, description="Same seed and settings: same controller")
+    preview: BoolProperty(name="Live Preview", default=False,
+                          description="While training, a ghost copy of the armature plays the best genome of the "
+                                      "module being trained on a 3 s episode from the first frame, refreshed "
+                                      "each generation")
 
     def modules(self) -> list[str]:
         return [m for m in MODULES if getattr(self, f"train_{m}")]

@@ -31,7 +31,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 from ..sim.neat.genome import ControllerError
 from ..sim.rig.spec import RigError
 from ..sim.training import jobs
-from . import deps
+from . import deps, preview
 from .props import BLEND_RELATIVE, import_options
 from .rig_extract import extract_rigspec, find_armature
 
@@ -44,6 +44,7 @@ _active_scene: str = ""                     # the scene that started it (gets it
 # (one poll can hold one module's last generation and the next one's first)
 _history: dict = {}
 _last_redraw = 0.0
+_active_armature: str = ""                  # the armature the followed job was read from (live preview)
 CANCELLING_MESSAGE = "cancelling: the worker saves the best controller so far"
 
 
@@ -211,6 +212,8 @@ def _tick() -> Optional[float]:
     try:
         st, outcome = check_active_job()
         changed = bool(st is None or st.events or st.finished)
+        if st is not None and _active is not None:
+            preview.follow(bpy.context, _active, st, _active_armature)
         if outcome is not None:
             deps.report(next(iter(outcome[0])), outcome[1])
     except Exception:
@@ -386,7 +389,8 @@ class HIERNEAT_OT_train(bpy.types.Operator):
                 modules=modules, baseline=tr.mode == "BASELINE", population=tr.population,
                 generations=tr.generations, seed=tr.seed, workers=self.workers or workers,
                 settings_path=os.path.abspath(bpy.path.abspath(self.settings_path)) if self.settings_path else "")
-            spec, warnings = extract_rigspec(context, find_armature(context), import_options(context.scene.hierneat.rig))
+            arm_obj = find_armature(context)
+            spec, warnings = extract_rigspec(context, arm_obj, import_options(context.scene.hierneat.rig))
             for w in warnings:
                 self.report({"WARNING"}, w)
             base = os.path.abspath(bpy.path.abspath(self.folder)) if self.folder else _job_base_folder()
@@ -400,6 +404,8 @@ class HIERNEAT_OT_train(bpy.types.Operator):
             traceback.print_exc()
             self.report({"ERROR"}, f"HierNEAT internal error ({type(exc).__name__}: {exc}); see the console")
             return {"CANCELLED"}
+        global _active_armature
+        _active_armature = arm_obj.name
         _follow(context, job)
         mode = "baseline" if request.baseline else "hierarchical"
         deps.report("INFO", f"training started: {', '.join(modules)} ({mode}, population {request.population}) "
@@ -477,6 +483,7 @@ class HIERNEAT_OT_train_poll(bpy.types.Operator):
 
 # ------------------------------------------------------------------ lifetime
 def _stop_all_without_waiting() -> None:
+    preview.stop()
     for job in jobs.running_jobs():
         jobs.cancel_job(job)
 

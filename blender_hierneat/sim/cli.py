@@ -392,6 +392,34 @@ def cmd_play(args) -> int:
             events.close()
 
 
+def cmd_preview(args) -> int:
+    """The best controller of a running job's checkpoint, played on the current module's task."""
+    from .control.playback import PlaybackRequest, describe, play
+    from .training.events import EventLog
+    from .training.trainer import Trainer, on_stdin_closed
+
+    if args.watch_stdin:
+        on_stdin_closed(lambda: None)
+    spec = _load_rig(args.rig)
+    trainer = Trainer.resume(spec, args.checkpoint, workers=1)
+    ctl = trainer.controller(partial=True)
+    if not ctl.modules:
+        raise ValueError(f"{args.checkpoint}: no generation has finished yet, nothing to preview")
+    task = ctl.modules[-1].task.name
+    request = PlaybackRequest(pushes=task == "standing", reach=task == "reaching", seed=args.seed,
+                              seconds=args.seconds, fps=args.fps)
+    traj, res = play(ctl, request)
+    traj.save(args.out)
+    summary = {"module": ctl.modules[-1].name, "generations": len(ctl.modules[-1].history),
+               "description": describe(ctl, traj, res), "frames": traj.frame_count}
+    if args.events:
+        events = EventLog(args.events, progress=False)
+        events.emit("done", **summary)
+        events.close()
+    print(json.dumps(summary))
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .training.plot import plot_runs
 
@@ -507,6 +535,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--events", help="append progress and the outcome here (JSON lines)")
     p.add_argument("--watch-stdin", action="store_true", help="stop when stdin closes (parent died)")
     p.set_defaults(func=cmd_play)
+
+    p = sub.add_parser("preview", help="play the best controller of a training checkpoint (live preview)")
+    p.add_argument("--rig", required=True)
+    p.add_argument("--checkpoint", required=True, metavar="DIR", help="the job's checkpoint folder (ck/)")
+    p.add_argument("--seconds", type=_positive_float, default=3.0)
+    p.add_argument("--fps", type=_positive_float, default=24.0)
+    p.add_argument("--seed", type=_seed_arg, default=0)
+    p.add_argument("--out", required=True, help="Trajectory JSON")
+    p.add_argument("--events", help="append the outcome here (JSON lines)")
+    p.add_argument("--watch-stdin", action="store_true", help="stop when stdin closes (parent died)")
+    p.set_defaults(func=cmd_preview)
 
     p = sub.add_parser("plot", help="fitness vs generation and wall time from event files (PNG)")
     p.add_argument("events", nargs="+", help="event files (JSON lines) of hierarchical and baseline runs")

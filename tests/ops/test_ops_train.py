@@ -320,3 +320,26 @@ def test_an_unsaved_files_job_moves_next_to_the_blend_when_saved(tmp_path, setti
     assert pb.controller_path == f"//hierneat_jobs/{moved.name}/controller.json"
     assert os.path.samefile(bpy.path.abspath(pb.controller_path), moved / "controller.json")
     assert bpy.context.window_manager.hierneat_job.folder == str(moved)
+
+
+def test_live_preview_keys_a_ghost_with_the_best_genome_of_each_generation(tmp_path, settings):
+    """With Live Preview on, a finished generation starts `sim preview` on the job's checkpoint and a
+    ghost copy of the armature is keyed with its 3 s episode (what the training timer does in a window)."""
+    from blender_hierneat.ops import preview
+
+    arm = _humanoid(modules=("posing",), generations=2)
+    scene = bpy.context.scene
+    scene.hierneat.training.preview = True
+    assert bpy.ops.hierneat.train(settings_path=settings, workers=1, folder=str(tmp_path)) == {"FINISHED"}
+    deadline = time.monotonic() + 180
+    while time.monotonic() < deadline and not (training.active_job().status.finished and preview._job is None
+                                               and preview.shown()):
+        training._tick()
+        time.sleep(0.2)
+    ghost = bpy.data.objects.get(preview.ghost_name(arm.name))
+    assert ghost is not None and ghost.type == "ARMATURE" and ghost.animation_data.action is not None
+    assert ghost.data is not arm.data and ghost.show_in_front
+    assert preview.shown()["module"] == "posing" and preview.shown()["generations"] >= 1
+    fps = scene.render.fps / scene.render.fps_base
+    assert preview.shown()["frames"] == int(preview.PREVIEW_SECONDS * fps)
+    assert arm.animation_data is None or arm.animation_data.action is None      # the character itself untouched

@@ -136,3 +136,24 @@ def feet_behind(**options):
             b.pos = tuple(np.asarray(b.pos) + (0.0, 0.25, 0.0))
             b.vertices = np.asarray(b.vertices) + (0.0, 0.25, 0.0)
     return _build(bones, make_default_rig(), "humanoid16_feet_behind", 70.0, **options)
+
+
+def bent_knees(angle: float = 0.1, **options):
+    """Knees bent forward at rest (thighs tilted ``angle`` rad forward, shins as much back, feet
+    level), as Rigify's metarig stands: the knees hold a gravity torque at rest."""
+    bones = _as_user_rig(default_bones())
+    by = {b.name: b for b in bones}
+
+    def about_x(a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+    for side in ("l", "r"):
+        leg = [by[f"{p}_{side}"] for p in ("thigh", "shin", "foot", "toes")]
+        for b in leg:                                  # forward (-y) at the knee: rotate about x by +angle
+            _rotate_about(b, leg[0].pos, about_x(angle))
+        for b in leg[1:]:
+            _rotate_about(b, leg[1].pos, about_x(-2 * angle))
+        for b in leg[2:]:
+            _rotate_about(b, leg[2].pos, about_x(angle))
+    return _build(bones, make_default_rig(), "humanoid16_bent_knees", 70.0, **options)

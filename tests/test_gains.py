@@ -85,3 +85,20 @@ def test_user_rigs_step_random_targets_cleanly(name):
             d.ctrl[:] = rng.uniform(cm.ctrl_lo, cm.ctrl_hi)
         mujoco.mj_step(m, d)
     assert np.all(np.isfinite(d.qpos)) and [w.number for w in d.warning] == [0] * len(d.warning)
+
+
+def test_bent_knees_get_the_gain_that_holds_their_rest_torque():
+    """Knees 4 cm forward of the hip-ankle line at rest hold a gravity torque; their kp is at least
+    that torque / MAX_REST_SAG, and the rig stands 20 s under PD alone."""
+    from blender_hierneat.sim.physics.pd_check import check_rig
+    from blender_hierneat.sim.rig.build import MAX_REST_SAG, rest_torques
+
+    spec = rig_variants.bent_knees()
+    knee = spec.body("shin_l").dofs[0]
+    held = rest_torques(spec)[knee.name]
+    assert held > 5.0                                     # Nm: straight knees hold ~0
+    assert rest_torques(rig_variants.scaled(1.75))["knee_l"] < 1.0
+    assert knee.kp == pytest.approx(held / MAX_REST_SAG, rel=1e-6)
+    assert knee.kp > GAIN_TABLE["knee"] * joint_loads(spec)["shin_l"] / REFERENCE_LOAD["knee"]
+    r = check_rig(spec)
+    assert r.stands, r.summary

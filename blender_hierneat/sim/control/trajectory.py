@@ -31,7 +31,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from ..rig.spec import RigSpec
-from ..util.jsonio import HierneatError, atomic_write_text, load_json_file, strict_json_loads
+from ..util.jsonio import HierneatError, JsonFile, atomic_write_text
 from ..util.geometry import forward_kinematics, quat_conj_rows, quat_mul_rows
 
 TRAJECTORY_FORMAT = "hierneat-trajectory/1"
@@ -53,13 +53,15 @@ class TrajectoryBody:
 
 
 @dataclass
-class Trajectory:
+class Trajectory(JsonFile):
     """A motion: ``frame_count`` frames at ``fps``; arrays float64.
 
     ``root_translation`` has shape ``(frame_count, 3)``; each
     ``rotations[bone]`` has shape ``(frame_count, 4)`` and there is one entry
     per body (keyed by its bone).
     """
+
+    _WHAT, _MAX_BYTES, _ERROR = "trajectory", MAX_TRAJECTORY_BYTES, TrajectoryError
 
     fps: float
     bodies: list[TrajectoryBody]
@@ -99,22 +101,10 @@ class Trajectory:
         """Write atomically (temp file + rename)."""
         atomic_write_text(path, self.to_json() + "\n")
 
-    @classmethod
-    def from_dict(cls, data: Any) -> "Trajectory":
+    # from_dict, from_json, load (at most MAX_TRAJECTORY_BYTES) and validate: util.jsonio.JsonFile
+    @staticmethod
+    def _parse(data: Any) -> "Trajectory":
         return _parse(data)
-
-    @classmethod
-    def from_json(cls, text: str) -> "Trajectory":
-        return _parse(strict_json_loads(text, "trajectory", TrajectoryError, max_chars=MAX_TRAJECTORY_BYTES))
-
-    @classmethod
-    def load(cls, path: str) -> "Trajectory":
-        return load_json_file(path, "trajectory file", MAX_TRAJECTORY_BYTES, TrajectoryError, cls.from_json)
-
-    def validate(self) -> "Trajectory":
-        """Re-check a trajectory built in code; returns self."""
-        _parse(self.to_dict())
-        return self
 
 
 # ------------------------------------------------------------------ parsing

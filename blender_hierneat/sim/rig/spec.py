@@ -20,7 +20,7 @@ from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
 
-from ..util.jsonio import HierneatError, atomic_write_text, finite, load_json_file, rounded, strict_json_loads
+from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, finite, rounded
 
 RIG_FORMAT = "hierneat-rig/1"
 MAX_RIG_BYTES = 64 * 1024 * 1024
@@ -134,8 +134,10 @@ class Roles:
 
 
 @dataclass
-class RigSpec:
+class RigSpec(JsonFile):
     """A whole character. ``bodies`` are in parent-first order."""
+
+    _WHAT, _MAX_BYTES, _ERROR = "rig", MAX_RIG_BYTES, RigError
 
     name: str
     bodies: list[Body]
@@ -194,22 +196,10 @@ class RigSpec:
             json.dumps(self.to_dict(), sort_keys=True, allow_nan=False).encode()
         ).hexdigest()
 
-    @classmethod
-    def from_dict(cls, data: Any) -> "RigSpec":
+    # from_dict, from_json, load (at most MAX_RIG_BYTES) and validate: util.jsonio.JsonFile
+    @staticmethod
+    def _parse(data: Any) -> "RigSpec":
         return _parse_rig(data)
-
-    @classmethod
-    def from_json(cls, text: str) -> "RigSpec":
-        return _parse_rig(strict_json_loads(text, "rig", RigError, max_chars=MAX_RIG_BYTES))
-
-    @classmethod
-    def load(cls, path: str) -> "RigSpec":
-        return load_json_file(path, "rig file", MAX_RIG_BYTES, RigError, cls.from_json)
-
-    def validate(self) -> "RigSpec":
-        """Re-check a spec built in code; returns self."""
-        _parse_rig(self.to_dict())
-        return self
 
 
 # ---------------------------------------------------------------------- helpers

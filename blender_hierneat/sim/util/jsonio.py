@@ -103,6 +103,39 @@ def atomic_write_text(path: str, text: str) -> None:
             os.unlink(tmp)
 
 
+class JsonFile:
+    """``from_dict`` / ``from_json`` / ``load`` / ``validate`` of a file type in one place.
+
+    A subclass (a dataclass with ``to_dict``) sets ``_WHAT`` (its name in messages, e.g. "rig"),
+    ``_MAX_BYTES``, ``_ERROR`` (its HierneatError subclass) and ``_parse`` (a staticmethod:
+    validated dict -> instance, raising ``_ERROR`` naming the field and the problem)."""
+
+    _WHAT: str = "file"
+    _MAX_BYTES: int = 64 * 1024 * 1024
+    _ERROR: type = HierneatError
+
+    @staticmethod
+    def _parse(data: Any):
+        raise NotImplementedError
+
+    @classmethod
+    def from_dict(cls, data: Any):
+        return cls._parse(data)
+
+    @classmethod
+    def from_json(cls, text: str):
+        return cls._parse(strict_json_loads(text, cls._WHAT, cls._ERROR, max_chars=cls._MAX_BYTES))
+
+    @classmethod
+    def load(cls, path: str):
+        return load_json_file(path, f"{cls._WHAT} file", cls._MAX_BYTES, cls._ERROR, cls.from_json)
+
+    def validate(self):
+        """Re-check an instance built in code; returns it."""
+        self._parse(self.to_dict())
+        return self
+
+
 def rounded(obj: Any, digits: int) -> Any:
     """``obj`` (JSON-like) with every float rounded to ``digits`` decimals and -0.0 made 0.0."""
     if isinstance(obj, float):

@@ -66,7 +66,8 @@ _pending: Optional[_Pending] = None
 
 
 def running() -> bool:
-    return _pending is not None and not _pending.job.status.finished
+    """A bake is under way: simulating, or its trajectory not yet keyed."""
+    return _pending is not None
 
 
 def start(context: bpy.types.Context, arm: bpy.types.Object, controller: str, request, describe: str,

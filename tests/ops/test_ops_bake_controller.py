@@ -192,9 +192,8 @@ def test_bake_in_the_worker_returns_at_once_and_keys_what_this_process_would(con
     here, there = tmp_path / "here.json", tmp_path / "there.json"
     assert bpy.ops.hierneat.bake(worker="HERE", save_trajectory=str(here)) == {"FINISHED"}
     keys_here = _poses(arm, scene)
-    t = time.monotonic()
     assert bpy.ops.hierneat.bake(worker="WORKER", save_trajectory=str(there)) == {"FINISHED"}
-    assert time.monotonic() - t < 1.0 and baking.running()
+    assert baking.running() and baking._pending.job.process.poll() is None     # returned while it simulates
     job = baking._pending.job
     assert not bpy.ops.hierneat.bake.poll()                         # one bake at a time
     state = _follow_bake()

@@ -47,6 +47,7 @@ def test_installed_zip_runs_as_bl_ext_user_default(zips, tmp_path):
     home.mkdir()
     env = {**os.environ, "BLENDER_USER_RESOURCES": str(home)}
     env.pop("PYTHONPATH", None)   # the installed copy, not this checkout, must serve the operators
+    env.pop("HIERNEAT_PYTHONPATH", None)   # ... with its bundled wheels, not a module folder of ours
     run = subprocess.run([sys.executable, os.path.join(os.path.dirname(__file__), "install_check.py"),
                           str(zips["linux-x64"]), str(tmp_path)], capture_output=True, text=True, timeout=600,
                          env=env, cwd=str(tmp_path))

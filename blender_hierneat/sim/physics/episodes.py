@@ -123,25 +123,8 @@ class EpisodeRunner:
         import mujoco.batch
 
         schedules = schedule if isinstance(schedule, (list, tuple)) else [schedule]
-        schedules = [sc.scaled(self.scale) for sc in schedules]
-        if len(schedules) not in (1, n):
-            raise ValueError(f"need 1 or {n} schedules, got {len(schedules)}")
-        K = schedules[0].control_steps
-        if any(sc.control_steps != K for sc in schedules):
-            raise ValueError("schedules differ in length")
-        phases = np.stack([sc.phase for sc in schedules])                   # (S, K)
-        targets_rel = np.stack([sc.target_rel for sc in schedules])         # (S, K, 3)
-        forces = np.stack([[sc.force_at(k) for k in range(K)] for sc in schedules])  # (S, K, 3)
-        given_world = None
-        if any(sc.target_world is not None for sc in schedules):
-            given_world = np.stack([sc.target_world if sc.target_world is not None else np.zeros((K, 3))
-                                    for sc in schedules])
-            if len(schedules) == 1:
-                given_world = np.broadcast_to(given_world, (n, K, 3))
-        if len(schedules) == 1:
-            phases = np.broadcast_to(phases, (n, K))
-            targets_rel = np.broadcast_to(targets_rel, (n, K, 3))
-            forces = np.broadcast_to(forces, (n, K, 3))
+        K, phases, targets_rel, forces, given_world = _stack_schedules(
+            [sc.scaled(self.scale) for sc in schedules], n)
 
         cm, s = self.cm, self.cm.sensor
         b = self._batch(n, record)
@@ -256,11 +239,7 @@ class EpisodeRunner:
                 recorded["force"].append(np.array(f))
             prev_reach = reach
 
-        steps = np.maximum(survived, 1)
-        errors = {key: sums[key] / steps for key in ("rest_pose", "com", "feet", "reach", "torque")}
-        errors["rest_pose_end"] = sums["rest_pose_end"].copy()
-        for key in errors:
-            errors[key] = np.where(survived > 0, errors[key], np.inf)
+        errors = _mean_errors(sums, survived)
         fitness = fitness_fw(errors, task, survived, K)
         fitness[failure == FAIL_DIVERGED] = 0.0
         rms = np.sqrt(pose_sq / max(int(jmask.sum()), 1))
@@ -269,3 +248,38 @@ class EpisodeRunner:
         if record:
             result.record = {k: np.array(v) for k, v in recorded.items()}
         return result
+
+
+def _stack_schedules(schedules: list, n: int):
+    """One episode's schedules (1, or n: one per individual) as arrays over the n individuals:
+    (K, phases (n, K), targets_rel (n, K, 3), forces (n, K, 3), given_world (n, K, 3) or None)."""
+    if len(schedules) not in (1, n):
+        raise ValueError(f"need 1 or {n} schedules, got {len(schedules)}")
+    K = schedules[0].control_steps
+    if any(sc.control_steps != K for sc in schedules):
+        raise ValueError("schedules differ in length")
+    phases = np.stack([sc.phase for sc in schedules])                   # (S, K)
+    targets_rel = np.stack([sc.target_rel for sc in schedules])         # (S, K, 3)
+    forces = np.stack([[sc.force_at(k) for k in range(K)] for sc in schedules])  # (S, K, 3)
+    given_world = None
+    if any(sc.target_world is not None for sc in schedules):
+        given_world = np.stack([sc.target_world if sc.target_world is not None else np.zeros((K, 3))
+                                for sc in schedules])
+        if len(schedules) == 1:
+            given_world = np.broadcast_to(given_world, (n, K, 3))
+    if len(schedules) == 1:
+        phases = np.broadcast_to(phases, (n, K))
+        targets_rel = np.broadcast_to(targets_rel, (n, K, 3))
+        forces = np.broadcast_to(forces, (n, K, 3))
+    return K, phases, targets_rel, forces, given_world
+
+
+def _mean_errors(sums: dict, survived: np.ndarray) -> dict:
+    """Each objective's error (B,): the per-step sums averaged over the steps survived
+    (rest_pose_end: the last step's), infinite for an individual that survived no step."""
+    steps = np.maximum(survived, 1)
+    errors = {key: sums[key] / steps for key in ("rest_pose", "com", "feet", "reach", "torque")}
+    errors["rest_pose_end"] = sums["rest_pose_end"].copy()
+    for key in errors:
+        errors[key] = np.where(survived > 0, errors[key], np.inf)
+    return errors

@@ -224,6 +224,7 @@ def script():
     tr = bpy.context.scene.hierneat.training
     tr.train_reaching = False
     tr.population, tr.generations = 12, 2
+    tr.preview = True                              # Live Preview: a ghost plays each generation's best
     phase("train")
     R["load_at_train"] = os.getloadavg()[0]
     t = time.monotonic()
@@ -244,6 +245,16 @@ def script():
     sample_progress()
     R["train_state"], R["train_message"] = job_state().state, job_state().message
     R["draws_during_training"] = _draws[0]
+    from blender_hierneat.ops import preview
+
+    t = time.monotonic()
+    while preview._job is not None and time.monotonic() - t < 60:     # the last generation's preview
+        training._tick()
+        yield
+    ghost = bpy.data.objects.get(preview.ghost_name("humanoid16"))
+    R["preview"] = dict(preview.shown())
+    R["preview_ghost_keyed"] = bool(ghost and ghost.animation_data and ghost.animation_data.action)
+    tr.preview = False
     for _ in range(10):
         yield
     screenshot("3_trained.png")

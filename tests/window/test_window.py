@@ -92,6 +92,11 @@ def test_the_real_timer_advances_the_progress(session):
     assert session["draws_during_training"] > 0             # the HierNEAT tab was on screen and drawn
 
 
+def test_live_preview_keys_a_ghost_while_training(session):
+    assert session["preview_ghost_keyed"], session["preview"]
+    assert session["preview"]["module"] in ("posing", "standing") and session["preview"]["generations"] >= 1
+
+
 def test_every_outcome_reaches_the_info_log(session):
     log = session["info_log"]
     for text in ("training started: posing, standing", "training finished: posing, standing",

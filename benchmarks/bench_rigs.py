@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="", help="folder for the exported rigs (default: a temporary one)")
     args = ap.parse_args(argv)
     try:
-        os.nice(10)
+        os.nice(max(0, 10 - os.nice(0)))      # nice 10 (not more when started under `nice -n 10`)
     except OSError:
         pass
     names = [n.strip() for n in args.rigs.split(",") if n.strip()]

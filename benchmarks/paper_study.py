@@ -51,6 +51,7 @@ from blender_hierneat.sim.rig.files import find_rig  # noqa: E402
 from blender_hierneat.sim.rig.spec import RigSpec  # noqa: E402
 from blender_hierneat.sim.util.jsonio import atomic_write_text  # noqa: E402
 from blender_hierneat.sim.training.events import EventLog  # noqa: E402
+from blender_hierneat.sim.training.plot import save_figure  # noqa: E402
 from blender_hierneat.sim.training.trainer import Cancelled, Trainer, TrainSettings  # noqa: E402
 
 DOCS = os.path.join(ROOT, "docs")
@@ -393,12 +394,7 @@ def plot_figure2(raw: dict, path: str) -> None:
     fig.suptitle(f"Hierarchical vs baseline, {len(raw['seeds'])} seeds (median, interquartile band; thin: each seed). "
                  f"Budget: {raw['budget_label']}", fontsize=10)
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path, dpi=90)
 
 
 def _q(values, fmt="{:.3f}"):

@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 from blender_hierneat.sim.bench.robustness import PD_ALONE, push_survival, reach_map, reach_summary  # noqa: E402
 from blender_hierneat.sim.control.controller import Controller  # noqa: E402
 from blender_hierneat.sim.rig.files import default_controller  # noqa: E402
+from blender_hierneat.sim.training.plot import save_figure  # noqa: E402
 from blender_hierneat.sim.util.jsonio import atomic_write_text  # noqa: E402
 
 FORCES = [50, 100, 150, 200, 250, 300]
@@ -50,17 +51,6 @@ def measure(controller: str, trials: int, workers: int, seed: int) -> dict:
             "pushes": pushes, "reach": reach, "reach_summary": reach_summary(reach["cells"]),
             "seconds": {"pushes": round(t1 - t0, 1), "reach": round(t2 - t1, 1)},
             "loadavg": [round(x, 2) for x in os.getloadavg()]}
-
-
-def _save_png(fig, path: str) -> None:
-    import matplotlib.pyplot as plt
-
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
 
 
 def plot_pushes(raw: dict, path: str) -> None:
@@ -87,7 +77,7 @@ def plot_pushes(raw: dict, path: str) -> None:
     ax.set_title(f"Push recovery: one push every 2 s, random horizontal direction ({raw['controller']})", fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    _save_png(fig, path)
+    save_figure(fig, path)
 
 
 def plot_reach(raw: dict, path: str) -> None:
@@ -139,7 +129,7 @@ def plot_reach(raw: dict, path: str) -> None:
                  f"p90 {100 * s['inside']['p90_m']:.1f} cm; outside: median {100 * s['outside']['median_m']:.1f} cm, "
                  f"p90 {100 * s['outside']['p90_m']:.1f} cm", fontsize=9)
     fig.tight_layout()
-    _save_png(fig, path)
+    save_figure(fig, path)
 
 
 def main(argv=None) -> int:

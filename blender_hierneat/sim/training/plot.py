@@ -80,10 +80,17 @@ def plot_runs(event_files: Sequence[str], out_png: str, title: str = "Evolutiona
         fig.tight_layout(rect=(0, 0.09, 1, 1))
     else:
         fig.tight_layout()
+    return save_figure(fig, out_png, dpi=110)
+
+
+def save_figure(fig, out_png: str, dpi: int = 110) -> str:
+    """Write a matplotlib figure as a PNG atomically (temp file, then rename), close it; returns the path."""
+    import matplotlib.pyplot as plt
+
     folder = os.path.dirname(os.path.abspath(out_png))
     os.makedirs(folder, exist_ok=True)
     tmp = os.path.join(folder, f".{os.path.basename(out_png)}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
     os.replace(tmp, out_png)
     return out_png

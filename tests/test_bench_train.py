@@ -26,7 +26,10 @@ def test_bench_train_reports_each_seed_and_module_and_writes_their_files(tmp_pat
         assert 2 * 600 < posing["physics_steps"] <= (8 + 1 + 2) * 600
         assert posing["simulated_s"] == round(posing["physics_steps"] * 0.005, 1)
         assert run["raw_rollout_s"] > 0
-        assert run["over_raw_rollout"] == pytest.approx(run["wall_s"] / run["raw_rollout_s"], rel=0.02)
+        # the report rounds wall_s and raw_rollout_s to 0.01 s: allow exactly that rounding (tiny runs)
+        ratio = run["wall_s"] / run["raw_rollout_s"]
+        slack = ratio * (0.005 / run["wall_s"] + 0.005 / run["raw_rollout_s"]) + 0.0005
+        assert run["over_raw_rollout"] == pytest.approx(ratio, abs=slack)
         assert (tmp_path / f"controller_seed{run['seed']}.json").exists()
     lines = capsys.readouterr().out.splitlines()
     assert [l.split(":")[0] for l in lines if l.startswith("seed ")] == ["seed 3", "seed 4"]

@@ -117,67 +117,13 @@ def armature_data(context: bpy.types.Context, arm_obj: bpy.types.Object,
         mw = np.array(arm_obj.evaluated_get(depsgraph).matrix_world, dtype=np.float64)
         bones_in_order = _parent_first(arm)
         index = {b.name: i for i, b in enumerate(bones_in_order)}
-        raw: list[RawBone] = []
-        nonuniform = False
-        for b in bones_in_order:
-            ml = np.array(b.matrix_local, dtype=np.float64)
-            m = mw @ ml
-            try:
-                if not np.all(np.isfinite(m)):
-                    raise RigError(NOT_FINITE_BONE)
-                rot, uniform = orthonormal_bone_frame(m[:3, :3])
-            except RigError as exc:
-                raise RigError(f"armature {arm_obj.name!r}, bone {b.name!r}: {exc}") from None
-            nonuniform |= not uniform
-            head = mw[:3, :3] @ np.array(b.head_local) + mw[:3, 3]
-            tail = mw[:3, :3] @ np.array(b.tail_local) + mw[:3, 3]
-            pb = arm_obj.pose.bones[b.name]
-            limits = {a: (float(getattr(pb, f"ik_min_{a}")), float(getattr(pb, f"ik_max_{a}")))
-                      for a in "xyz" if getattr(pb, f"use_ik_limit_{a}")}
-            locked = tuple(a for a in "xyz" if getattr(pb, f"lock_ik_{a}"))
-            meta = None
-            if BONE_META_KEY in pb.keys():
-                try:
-                    meta = BoneMeta.from_json(str(pb[BONE_META_KEY]))
-                except RigError as exc:
-                    warnings.append(f"bone {b.name!r}: {exc}; ignored")
-            raw.append(RawBone(name=b.name, parent=b.parent.name if b.parent else None, head=head, rot=rot,
-                               length=float(np.linalg.norm(tail - head)), deform=b.use_deform,
-                               ik_limits=limits, ik_locked=locked, meta=meta))
-        if nonuniform:
-            warnings.append(f"armature {arm_obj.name!r} is scaled non-uniformly (or its bones are sheared); "
-                            f"bone frames were made orthonormal, keeping each bone's direction and roll")
-
+        raw = _raw_bones(arm_obj, mw, bones_in_order, warnings)
         eligible = {b.name for b in bones_in_order if b.use_deform or not options.deform_only}
         meshes: list[MeshPart] = []
         for obj in context.view_layer.objects:
-            if obj.type != "MESH":
-                continue
-            skinned = _skins(obj, arm_obj)
-            bone_parented = obj.parent is arm_obj and obj.parent_type == "BONE" and obj.parent_bone in index
-            if not (skinned or bone_parented):
-                if obj.parent is arm_obj:
-                    warnings.append(f"mesh {obj.name!r} is a child of the armature but neither parented to "
-                                    f"a bone nor skinned (Armature modifier); ignored")
-                continue
-            world, tris, vgroups, group_names = _evaluated_mesh(obj, depsgraph)
-            owner = np.full(len(world), -1, dtype=np.int64)
-            if skinned:
-                bone_of_group = [index[g] if g in index and g in eligible else -1 for g in group_names]
-                for i, gs in enumerate(vgroups):
-                    best, best_w = -1, WEIGHT_EPSILON
-                    for gi, w in gs:
-                        if 0 <= gi < len(bone_of_group) and bone_of_group[gi] >= 0 and w > best_w:
-                            best, best_w = bone_of_group[gi], w
-                    owner[i] = best
-                declared = tuple(g for g in group_names if g in index)
-                if bone_parented:
-                    owner[owner < 0] = index[obj.parent_bone]
-                    declared += (obj.parent_bone,)
-            else:
-                owner[:] = index[obj.parent_bone]
-                declared = (obj.parent_bone,)
-            meshes.append(MeshPart(name=obj.name, vertices=world, triangles=tris, owner=owner, groups=declared))
+            part = _mesh_part(obj, arm_obj, depsgraph, index, eligible, warnings)
+            if part is not None:
+                meshes.append(part)
 
     meta = None
     if RIG_META_KEY in arm_obj.keys():
@@ -187,6 +133,76 @@ def armature_data(context: bpy.types.Context, arm_obj: bpy.types.Object,
             warnings.append(f"armature {arm_obj.name!r}: {exc}; ignored")
     scale = float(np.cbrt(abs(np.linalg.det(mw[:3, :3]))))
     return ArmatureData(name=arm_obj.name, bones=raw, meshes=meshes, meta=meta, world_scale=scale), warnings
+
+
+def _raw_bones(arm_obj: bpy.types.Object, mw: np.ndarray, bones_in_order: list[bpy.types.Bone],
+               warnings: list[str]) -> list[RawBone]:
+    """Each bone (parent first) in world space: head, orthonormal frame, length, IK limits and
+    locks, its BoneMeta; RigError naming a bone whose matrix is not finite."""
+    raw: list[RawBone] = []
+    nonuniform = False
+    for b in bones_in_order:
+        ml = np.array(b.matrix_local, dtype=np.float64)
+        m = mw @ ml
+        try:
+            if not np.all(np.isfinite(m)):
+                raise RigError(NOT_FINITE_BONE)
+            rot, uniform = orthonormal_bone_frame(m[:3, :3])
+        except RigError as exc:
+            raise RigError(f"armature {arm_obj.name!r}, bone {b.name!r}: {exc}") from None
+        nonuniform |= not uniform
+        head = mw[:3, :3] @ np.array(b.head_local) + mw[:3, 3]
+        tail = mw[:3, :3] @ np.array(b.tail_local) + mw[:3, 3]
+        pb = arm_obj.pose.bones[b.name]
+        limits = {a: (float(getattr(pb, f"ik_min_{a}")), float(getattr(pb, f"ik_max_{a}")))
+                  for a in "xyz" if getattr(pb, f"use_ik_limit_{a}")}
+        locked = tuple(a for a in "xyz" if getattr(pb, f"lock_ik_{a}"))
+        meta = None
+        if BONE_META_KEY in pb.keys():
+            try:
+                meta = BoneMeta.from_json(str(pb[BONE_META_KEY]))
+            except RigError as exc:
+                warnings.append(f"bone {b.name!r}: {exc}; ignored")
+        raw.append(RawBone(name=b.name, parent=b.parent.name if b.parent else None, head=head, rot=rot,
+                           length=float(np.linalg.norm(tail - head)), deform=b.use_deform,
+                           ik_limits=limits, ik_locked=locked, meta=meta))
+    if nonuniform:
+        warnings.append(f"armature {arm_obj.name!r} is scaled non-uniformly (or its bones are sheared); "
+                        f"bone frames were made orthonormal, keeping each bone's direction and roll")
+    return raw
+
+
+def _mesh_part(obj: bpy.types.Object, arm_obj: bpy.types.Object, depsgraph, index: dict[str, int],
+               eligible: set[str], warnings: list[str]) -> Optional[MeshPart]:
+    """A mesh skinned to the armature or parented to one of its bones as a MeshPart (its world
+    vertices, each owned by the bone of its largest eligible weight, -1 none); None for any other object."""
+    if obj.type != "MESH":
+        return None
+    skinned = _skins(obj, arm_obj)
+    bone_parented = obj.parent is arm_obj and obj.parent_type == "BONE" and obj.parent_bone in index
+    if not (skinned or bone_parented):
+        if obj.parent is arm_obj:
+            warnings.append(f"mesh {obj.name!r} is a child of the armature but neither parented to "
+                            f"a bone nor skinned (Armature modifier); ignored")
+        return None
+    world, tris, vgroups, group_names = _evaluated_mesh(obj, depsgraph)
+    owner = np.full(len(world), -1, dtype=np.int64)
+    if skinned:
+        bone_of_group = [index[g] if g in index and g in eligible else -1 for g in group_names]
+        for i, gs in enumerate(vgroups):
+            best, best_w = -1, WEIGHT_EPSILON
+            for gi, w in gs:
+                if 0 <= gi < len(bone_of_group) and bone_of_group[gi] >= 0 and w > best_w:
+                    best, best_w = bone_of_group[gi], w
+            owner[i] = best
+        declared = tuple(g for g in group_names if g in index)
+        if bone_parented:
+            owner[owner < 0] = index[obj.parent_bone]
+            declared += (obj.parent_bone,)
+    else:
+        owner[:] = index[obj.parent_bone]
+        declared = (obj.parent_bone,)
+    return MeshPart(name=obj.name, vertices=world, triangles=tris, owner=owner, groups=declared)
 
 
 def extract_rigspec(context: bpy.types.Context, arm_obj: Optional[bpy.types.Object] = None,

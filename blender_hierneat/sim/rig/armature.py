@@ -466,6 +466,29 @@ def _check_upright_biped(roles: dict[str, str], by_name: dict[str, RawBone], kep
 
 
 # ------------------------------------------------------------------ main
+@dataclass
+class _Bones:
+    """The armature's bones as read: in order, by name, their index and name class."""
+
+    bones: list[RawBone]
+    index: dict[str, int]
+    by_name: dict[str, RawBone]
+    classes: dict[str, BoneClass]
+
+
+@dataclass
+class _Bodies:
+    """Which bones became bodies: ``kept`` parent first, each bone's body (None: outside the tree),
+    each body's parent body, vertices owned per bone and the meshes that declare each bone."""
+
+    kept: list[str]
+    kept_set: set[str]
+    body_of_bone: dict[str, Optional[str]]
+    body_parent: dict[str, Optional[str]]
+    owned: np.ndarray
+    declared: dict[str, list[str]]
+
+
 def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOptions()
                           ) -> tuple[RigSpec, list[str]]:
     """Decide the bodies, roles and DoFs of an armature and build its RigSpec.
@@ -475,6 +498,61 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
     no rig can be made (no geometry, several roots, missing roles, not a biped...).
     """
     warnings: list[str] = []
+    bs = _read_bones(data)
+    _check_meshes(data, bs.bones)
+    reason, parent_of = _merge_reasons(bs, options)
+    bodies = _choose_bodies(data, bs, reason, parent_of, options, warnings)
+    kept, by_name = bodies.kept, bs.by_name
+    verts_of, faces_of = _split_meshes(data, bs.bones, bodies, warnings)
+
+    names, rename_warnings = unique_names([by_name[n].meta.body if by_name[n].meta else n for n in kept])
+    warnings += rename_warnings
+    body_name = dict(zip(kept, names))
+    merges = [MergedBone(bone=b.name, body=body_name[bodies.body_of_bone[b.name]], reason=reason[b.name])
+              for b in bs.bones
+              if b.name not in bodies.kept_set and bodies.body_of_bone[b.name] is not None
+              and (b.deform or bodies.owned[bs.index[b.name]] > 0) and reason[b.name] is not None]
+    length = _body_lengths(bs, bodies, merges)
+    # Masses and gains stored by Add Humanoid fit the size it was made at; a rescaled character
+    # gets them anew (masses shared out of Total Mass, gains from the gain rules).
+    rescaled = abs(data.world_scale - 1.0) > 1e-3 and any(by_name[n].meta is not None for n in kept)
+    if rescaled:
+        warnings.append(f"armature {data.name!r} is scaled x{data.world_scale:.3g}: the masses and gains stored "
+                        f"on its bones are for its original size and are recomputed (Total Mass "
+                        f"{options.total_mass:g} kg)")
+    forward = _facing([by_name[n] for n in kept], bs.classes)
+    inputs = []
+    for n in kept:
+        verts, faces = _body_mesh(n, verts_of[n], faces_of[n], bodies.declared, options, warnings)
+        inputs.append(_bone_input(by_name[n], bs.classes[n], bodies.body_parent[n], body_name, length[n],
+                                  verts, faces, forward, rescaled, options))
+
+    roles_bones = _check_roles(bs, bodies, options, warnings)
+    roles = Roles(**{r: body_name[b] for r, b in roles_bones.items()})
+    _heel_sole_points(bs.bones, inputs, roles)
+    if data.meta is not None:
+        rig_name, hand_site, notes = data.meta.name, data.meta.hand_site, data.meta.notes
+    else:
+        hand = by_name[roles_bones["right_hand"]]
+        rig_name, hand_site, notes = data.name, (0.0, float(length[hand.name]), 0.0), \
+            f"extracted from Blender armature {data.name!r}"
+    given = sum(i.mass for i in inputs if i.mass)
+    total = options.total_mass if any(i.mass is None for i in inputs) else None
+    if total is not None and given >= total:
+        raise RigError(f"total mass {total:g} kg is not more than the masses already stored on bones "
+                       f"({given:g} kg)")
+    spec = build_rigspec(inputs, roles, name=rig_name, total_mass=total, hand_site=hand_site, notes=notes,
+                         fallback_radius=options.fallback_radius, masses=options.masses,
+                         gains=options.gains)
+    for body, n in zip(spec.bodies, kept):
+        body.bone = n      # build_rigspec validated the spec; the source bone names are non-empty strings
+    spec.merged_bones = merges
+    return spec, warnings
+
+
+def _read_bones(data: ArmatureData) -> _Bones:
+    """The bones in order with their classes; RigError for no bones, one bone, an unknown parent
+    or a bone listed before its parent."""
     bones = list(data.bones)
     if not bones:
         raise RigError(f"armature {data.name!r} has no bones")
@@ -489,25 +567,30 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
     if len(bones) == 1:
         raise RigError(f"armature {data.name!r} has one bone ({bones[0].name!r}); a character needs a pelvis, "
                        f"a spine and head, an arm and two legs with feet")
-    _check_meshes(data, bones)
+    return _Bones(bones, index, by_name, classes)
 
-    # Why a bone can never be a body (None: it can).
-    def base_reason(b: RawBone) -> Optional[str]:
-        part = classes[b.name].part
-        if options.deform_only and not b.deform:
-            return REASON_NON_DEFORM
-        if part == "end":
-            return REASON_END
-        if part == "helper":
-            return REASON_HELPER
-        if options.merge_fingers and part == "finger":
-            return REASON_FINGER
-        return None
 
-    reason = {b.name: base_reason(b) for b in bones}
+def _base_reason(b: RawBone, part: str, options: ImportOptions) -> Optional[str]:
+    """Why a bone can never be a body (None: it can)."""
+    if options.deform_only and not b.deform:
+        return REASON_NON_DEFORM
+    if part == "end":
+        return REASON_END
+    if part == "helper":
+        return REASON_HELPER
+    if options.merge_fingers and part == "finger":
+        return REASON_FINGER
+    return None
+
+
+def _merge_reasons(bs: _Bones, options: ImportOptions) -> tuple[dict[str, Optional[str]], dict[str, Optional[str]]]:
+    """(why each bone cannot be a body or None, each bone's nearest candidate parent): the
+    base reasons, then (unless ``keep_twist_bones``) segment and twist bones of their main bone."""
+    bones, classes = bs.bones, bs.classes
+    reason = {b.name: _base_reason(b, classes[b.name].part, options) for b in bones}
     parent_of = deform_parents(bones, lambda n: reason[n] is None)
     if not options.keep_twist_bones:
-        names = set(index)
+        names = set(bs.index)
         for b in bones:
             if reason[b.name] is not None:
                 continue
@@ -522,7 +605,21 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
                 reason[b.name] = f"segment of {base!r}"
             elif same and is_twist_bone(b.name):
                 reason[b.name] = REASON_TWIST
+    return reason, parent_of
 
+
+def _kept_ancestor(name: Optional[str], kept_set: set[str], parent_of: dict[str, Optional[str]]) -> Optional[str]:
+    """``name`` itself or its nearest ancestor that is a body (None: none is)."""
+    while name is not None and name not in kept_set:
+        name = parent_of[name]
+    return name
+
+
+def _choose_bodies(data: ArmatureData, bs: _Bones, reason: dict[str, Optional[str]],
+                   parent_of: dict[str, Optional[str]], options: ImportOptions, warnings: list[str]) -> _Bodies:
+    """The candidate bones that become bodies (``reason`` gets the unweighted ones' reasons), checked
+    (some geometry, at most MAX_BODIES, no zero-length body bone), as one tree."""
+    bones, index = bs.bones, bs.index
     owned = np.zeros(len(bones), dtype=np.int64)
     declared: dict[str, list[str]] = {}
     for m in data.meshes:
@@ -539,23 +636,34 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
                 weighted_below.add(parent_of[n])
     kept: list[str] = []
     kept_set: set[str] = set()
-
-    def kept_ancestor(name: Optional[str]) -> Optional[str]:
-        while name is not None and name not in kept_set:
-            name = parent_of[name]
-        return name
-
     for n in order:
         if reason[n] is not None:
             continue
         # An unweighted bone is a body (fallback capsule) only inside the tree: not above the top body.
-        inside = kept_ancestor(parent_of[n]) is not None
+        inside = _kept_ancestor(parent_of[n], kept_set, parent_of) is not None
         if owned[index[n]] > 0 or (n in declared and inside and (n in weighted_below
-                                                                 or classes[n].part in ROLE_PARTS)):
+                                                                 or bs.classes[n].part in ROLE_PARTS)):
             kept.append(n)
             kept_set.add(n)
         else:
             reason[n] = REASON_UNWEIGHTED_LEAF if n in declared else REASON_NO_GEOMETRY
+    _check_kept(data, bs, kept, owned, options)
+    body_of_bone = {b.name: _kept_ancestor(b.name, kept_set, parent_of) for b in bones}
+    body_parent = {n: _kept_ancestor(parent_of[n], kept_set, parent_of) for n in kept}
+    tops = [n for n in kept if body_parent[n] is None]
+    if len(tops) > 1 and not _join_tops(tops, parent_of, bs.classes, body_parent, warnings):
+        raise RigError(f"the bones with geometry form {len(tops)} separate trees (tops: {', '.join(tops)}); "
+                       f"a rig needs one root: give the common parent bone geometry, or parent the trees "
+                       f"to one bone")
+    kept = _topological(kept, body_parent)
+    for t in tops:                      # joined tops: their bones' vertices follow them
+        body_of_bone[t] = t
+    return _Bodies(kept, kept_set, body_of_bone, body_parent, owned, declared)
+
+
+def _check_kept(data: ArmatureData, bs: _Bones, kept: list[str], owned: np.ndarray, options: ImportOptions) -> None:
+    """RigError when no bone has geometry, more than MAX_BODIES would be bodies, or a body bone
+    has zero length."""
     if not kept:
         hint = " (only deform bones count: untick 'Deform bones only' to use the others)" \
             if options.deform_only and any(owned) else ""
@@ -565,23 +673,18 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
         raise RigError(f"armature {data.name!r}: {len(kept)} bones would become bodies, more than {MAX_BODIES} "
                        f"(the first beyond the limit: {kept[MAX_BODIES]!r}); merge bones (Merge Fingers, untick "
                        f"Deform on extra bones) so the character has at most {MAX_BODIES} bodies")
-    longest = max(by_name[n].length for n in kept)
+    longest = max(bs.by_name[n].length for n in kept)
     for n in kept:   # Blender keeps a bone whose tail was put on its head a few micrometres long
-        if not by_name[n].length > 1e-4 * longest:
+        if not bs.by_name[n].length > 1e-4 * longest:
             raise RigError(f"bone {n!r} has zero length (its head and tail are at the same point); give it a "
                            f"length, or untick Deform on it if it is not a body")
-    body_of_bone = {b.name: kept_ancestor(b.name) for b in bones}
-    body_parent = {n: kept_ancestor(parent_of[n]) for n in kept}
-    tops = [n for n in kept if body_parent[n] is None]
-    if len(tops) > 1 and not _join_tops(tops, parent_of, classes, body_parent, warnings):
-        raise RigError(f"the bones with geometry form {len(tops)} separate trees (tops: {', '.join(tops)}); "
-                       f"a rig needs one root: give the common parent bone geometry, or parent the trees "
-                       f"to one bone")
-    kept = _topological(kept, body_parent)
-    for t in tops:                      # joined tops: their bones' vertices follow them
-        body_of_bone[t] = t
 
-    # Map every vertex to its body; collect triangles whose three corners share a body.
+
+def _split_meshes(data: ArmatureData, bones: list[RawBone], bodies: _Bodies, warnings: list[str]
+                  ) -> tuple[dict[str, list[np.ndarray]], dict[str, list[np.ndarray]]]:
+    """Every vertex to its body; the triangles whose three corners share a body. Per body: lists of
+    vertex arrays and of triangle arrays (indices into the body's concatenated vertices)."""
+    kept, body_of_bone = bodies.kept, bodies.body_of_bone
     body_index = {n: k for k, n in enumerate(kept)}
     verts_of: dict[str, list[np.ndarray]] = {n: [] for n in kept}
     faces_of: dict[str, list[np.ndarray]] = {n: [] for n in kept}
@@ -612,90 +715,77 @@ def rigspec_from_armature(data: ArmatureData, options: ImportOptions = ImportOpt
     if dropped:
         warnings.append(f"{dropped} vertices belong to no body (no weight, or weighted only to bones "
                         f"outside the body tree) and are ignored")
+    return verts_of, faces_of
 
-    names, rename_warnings = unique_names([by_name[n].meta.body if by_name[n].meta else n for n in kept])
-    warnings += rename_warnings
-    body_name = dict(zip(kept, names))
-    merges = [MergedBone(bone=b.name, body=body_name[body_of_bone[b.name]], reason=reason[b.name])
-              for b in bones
-              if b.name not in kept_set and body_of_bone[b.name] is not None
-              and (b.deform or owned[index[b.name]] > 0) and reason[b.name] is not None]
-    length = {n: float(by_name[n].length) for n in kept}
-    for mb in merges:                   # a merged segment lengthens its main bone (Rigify's thigh.001...)
+
+def _body_lengths(bs: _Bones, bodies: _Bodies, merges: list[MergedBone]) -> dict[str, float]:
+    """Each body's bone length, lengthened by the segment and twist bones merged into it
+    (Rigify's thigh.001...)."""
+    by_name = bs.by_name
+    length = {n: float(by_name[n].length) for n in bodies.kept}
+    for mb in merges:
         src = by_name[mb.bone]
         if mb.reason.startswith("segment of") or mb.reason == REASON_TWIST:
-            main = body_of_bone[mb.bone]
+            main = bodies.body_of_bone[mb.bone]
             along = float(np.dot(_world_tail(src) - by_name[main].head, by_name[main].rot[:, 1]))
             length[main] = max(length[main], along)
-    forward = _facing([by_name[n] for n in kept], classes)
-    # Masses and gains stored by Add Humanoid fit the size it was made at; a rescaled character
-    # gets them anew (masses shared out of Total Mass, gains from the gain rules).
-    rescaled = abs(data.world_scale - 1.0) > 1e-3 and any(by_name[n].meta is not None for n in kept)
-    if rescaled:
-        warnings.append(f"armature {data.name!r} is scaled x{data.world_scale:.3g}: the masses and gains stored "
-                        f"on its bones are for its original size and are recomputed (Total Mass "
-                        f"{options.total_mass:g} kg)")
+    return length
 
-    inputs: list[BoneInput] = []
-    for n in kept:
-        rb = by_name[n]
-        verts = np.concatenate(verts_of[n]) if verts_of[n] else np.zeros((0, 3))
-        faces = np.concatenate(faces_of[n]) if faces_of[n] else None
-        if not len(verts):
-            warnings.append(f"bone {n!r}: its vertex group or mesh ({', '.join(declared.get(n, []))}) has no "
-                            f"weighted vertices; using a capsule along the bone "
-                            f"(radius {options.fallback_radius:g} x length)")
-            faces = None
-        elif float(np.ptp(verts, axis=0).max()) < 1e-6:
-            warnings.append(f"bone {n!r}: its vertices have a zero-size bounding box; using a capsule along "
-                            f"the bone (radius {options.fallback_radius:g} x length)")
-            verts, faces = np.zeros((0, 3)), None
-        if faces is not None and options.visual_meshes and len(verts) > options.max_mesh_vertices:
-            warnings.append(f"bone {n!r}: its piece of mesh has {len(verts)} vertices (more than "
-                            f"{options.max_mesh_vertices}); the RigSpec keeps its collider but no visual mesh")
-            faces = None
-        part = classes[n].part
-        is_root = body_parent[n] is None
-        if rb.meta is not None:
-            dofs = [] if is_root else _dofs_from_meta(rb, keep_gains=not rescaled)
-            kind = rb.meta.kind
-            mass = None if rescaled else rb.meta.mass
-        else:
-            dofs = [] if is_root else default_dofs(rb, part, body_name[n], forward)
-            kind = classes[n].kind
-            mass = None
-        inputs.append(BoneInput(
-            name=body_name[n], parent=body_name[body_parent[n]] if body_parent[n] else None,
-            pos=tuple(float(x) for x in rb.head), rot=np.asarray(rb.rot, float), length=length[n],
-            vertices=verts, faces=faces if options.visual_meshes else None, dofs=dofs, mass=mass, kind=kind))
 
-    feet = [n for n in kept if classes[n].part == "foot"]
+def _body_mesh(n: str, verts: list[np.ndarray], faces: list[np.ndarray], declared: dict[str, list[str]],
+               options: ImportOptions, warnings: list[str]) -> tuple[np.ndarray, Optional[np.ndarray]]:
+    """Body ``n``'s vertices and faces (None: no visual mesh); no vertices (the fallback capsule)
+    when it has none or they sit at one point."""
+    verts = np.concatenate(verts) if verts else np.zeros((0, 3))
+    faces = np.concatenate(faces) if faces else None
+    if not len(verts):
+        warnings.append(f"bone {n!r}: its vertex group or mesh ({', '.join(declared.get(n, []))}) has no "
+                        f"weighted vertices; using a capsule along the bone "
+                        f"(radius {options.fallback_radius:g} x length)")
+        faces = None
+    elif float(np.ptp(verts, axis=0).max()) < 1e-6:
+        warnings.append(f"bone {n!r}: its vertices have a zero-size bounding box; using a capsule along "
+                        f"the bone (radius {options.fallback_radius:g} x length)")
+        verts, faces = np.zeros((0, 3)), None
+    if faces is not None and options.visual_meshes and len(verts) > options.max_mesh_vertices:
+        warnings.append(f"bone {n!r}: its piece of mesh has {len(verts)} vertices (more than "
+                        f"{options.max_mesh_vertices}); the RigSpec keeps its collider but no visual mesh")
+        faces = None
+    return verts, faces
+
+
+def _bone_input(rb: RawBone, cls: BoneClass, parent: Optional[str], body_name: dict[str, str], length: float,
+                verts: np.ndarray, faces: Optional[np.ndarray], forward: Optional[np.ndarray], rescaled: bool,
+                options: ImportOptions) -> BoneInput:
+    """The BoneInput of body bone ``rb`` (parent: its parent body's bone, None at the root): DoFs,
+    kind and mass from its BoneMeta when it has one, else from the rules."""
+    is_root = parent is None
+    if rb.meta is not None:
+        dofs = [] if is_root else _dofs_from_meta(rb, keep_gains=not rescaled)
+        kind = rb.meta.kind
+        mass = None if rescaled else rb.meta.mass
+    else:
+        dofs = [] if is_root else default_dofs(rb, cls.part, body_name[rb.name], forward)
+        kind = cls.kind
+        mass = None
+    return BoneInput(
+        name=body_name[rb.name], parent=body_name[parent] if parent else None,
+        pos=tuple(float(x) for x in rb.head), rot=np.asarray(rb.rot, float), length=length,
+        vertices=verts, faces=faces if options.visual_meshes else None, dofs=dofs, mass=mass, kind=kind)
+
+
+def _check_roles(bs: _Bones, bodies: _Bodies, options: ImportOptions, warnings: list[str]) -> dict[str, str]:
+    """The bone of each role; when the roles are guessed, RigError for a character that is not an
+    upright biped (more than two feet, ...)."""
+    kept = bodies.kept
+    feet = [n for n in kept if bs.classes[n].part == "foot"]
     if len(feet) > 2 and not options.roles:
         raise RigError(f"{len(feet)} bones read as feet ({', '.join(repr(n) for n in feet[:4])}): a quadruped "
                        f"or a many-legged creature? HierNEAT trains upright two-legged characters")
-    roles_bones = _resolve_roles(bones, kept, body_of_bone, body_parent, options, warnings)
+    roles_bones = _resolve_roles(bs.bones, kept, bodies.body_of_bone, bodies.body_parent, options, warnings)
     if not options.roles:
-        _check_upright_biped(roles_bones, by_name, kept, classes)
-    roles = Roles(**{r: body_name[b] for r, b in roles_bones.items()})
-    _heel_sole_points(bones, inputs, roles)
-    if data.meta is not None:
-        rig_name, hand_site, notes = data.meta.name, data.meta.hand_site, data.meta.notes
-    else:
-        hand = by_name[roles_bones["right_hand"]]
-        rig_name, hand_site, notes = data.name, (0.0, float(length[hand.name]), 0.0), \
-            f"extracted from Blender armature {data.name!r}"
-    given = sum(i.mass for i in inputs if i.mass)
-    total = options.total_mass if any(i.mass is None for i in inputs) else None
-    if total is not None and given >= total:
-        raise RigError(f"total mass {total:g} kg is not more than the masses already stored on bones "
-                       f"({given:g} kg)")
-    spec = build_rigspec(inputs, roles, name=rig_name, total_mass=total, hand_site=hand_site, notes=notes,
-                         fallback_radius=options.fallback_radius, masses=options.masses,
-                         gains=options.gains)
-    for body, n in zip(spec.bodies, kept):
-        body.bone = n      # build_rigspec validated the spec; the source bone names are non-empty strings
-    spec.merged_bones = merges
-    return spec, warnings
+        _check_upright_biped(roles_bones, bs.by_name, kept, bs.classes)
+    return roles_bones
 
 
 def _heel_sole_points(bones: Sequence[RawBone], inputs: list[BoneInput], roles: Roles) -> None:

@@ -239,6 +239,31 @@ def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
       inputs).  Only enabled connections count; nodes not on a path to an output are
       dropped.  Raises ControllerError for dangling/cyclic/invalid genes.
     """
+    individuals, enabled, exposed = _check_arguments(individuals, module_enabled, exposed)
+    merger = _Merger(n_inputs, n_outputs, enabled, exposed)
+    per_layer, out_records, n_hidden, n_conns = {}, [], [], []
+    for b, ind in enumerate(individuals):
+        plans = merger.plans(ind, b)
+        for p in plans:
+            for depth, slot, src, w, bias, resp, act in p.hidden:
+                per_layer.setdefault(depth, []).append(
+                    (b, slot, (src,), (w,), len(src), bias, resp, act))
+        for o in range(n_outputs):
+            fan = [p.out[o] for p in plans if o in p.out]
+            if fan:
+                out_records.append((b, o, [f[0] for f in fan], [f[1] for f in fan],
+                                    sum(len(f[0]) for f in fan)))
+        n_hidden.append(sum(p.n_hidden for p in plans))
+        n_conns.append(sum(p.n_connections for p in plans))
+    n_slots = merger.slot_base + max(n_hidden, default=0)
+    layers = [_Layer(per_layer[d], n_slots, n_slots, True) for d in sorted(per_layer)]
+    out_layer = _Layer(out_records, n_slots, n_outputs, False)
+    return BatchedNet(len(individuals), n_inputs, n_outputs, n_slots, layers, out_layer,
+                      n_hidden, n_conns)
+
+
+def _check_arguments(individuals, module_enabled, exposed):
+    """(individuals as lists, M enabled flags, M exposed lists), or ValueError."""
     individuals = [list(ind) for ind in individuals]
     if not individuals:
         raise ValueError("compile_networks: no individuals")
@@ -254,13 +279,46 @@ def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
             if not 0 <= sm < m:
                 raise ValueError(f"compile_networks: module {m} exposes a node of module {sm}, "
                                  f"which is not an earlier module")
-    zero = n_inputs                              # slot of the constant 0
-    parts, prefixes = {}, {}
+    return individuals, enabled, exposed
 
-    def module_part(genome, m):
+
+class _Merger:
+    """Plans the merged network of each individual of one compile_networks call.
+
+    Slots: 0..n_inputs-1 the input pins, n_inputs the constant 0, hidden nodes from
+    ``slot_base``. Hidden nodes are named (module index, key). A module genome's edges
+    are extracted once per call (cached by genome identity), and a frozen prefix shared by
+    many individuals is planned once.
+    """
+
+    def __init__(self, n_inputs, n_outputs, enabled, exposed):
+        self.n_inputs, self.n_outputs = n_inputs, n_outputs
+        self.enabled, self.exposed = enabled, exposed
+        self.zero = n_inputs                         # slot of the constant 0
+        self.slot_base = n_inputs + 1
+        self._parts, self._prefixes = {}, {}
+        # Frozen prefix shared by many individuals: plan it once, unless the last module
+        # reads exposed prefix nodes (then pruning/depths depend on it: plan jointly).
+        self._split = len(enabled) >= 2 and not exposed[-1]
+
+    def plans(self, ind, b) -> list:
+        """The _Plans of individual ``b`` (module genomes ``ind``): one, or the shared prefix
+        and the last module."""
+        enabled, base = self.enabled, self.slot_base
+        pairs = [(m, g) for m, g in enumerate(ind) if enabled[m]]
+        if not self._split:
+            return [self._plan(pairs, base, b)]
+        key = tuple(id(g) for g in ind[:-1])
+        pre = self._prefixes.get(key)
+        if pre is None:
+            pre = self._prefixes[key] = self._plan(pairs[:-1] if enabled[-1] else pairs, base, b)
+        return [pre, self._plan(pairs[-1:], base + pre.n_hidden, b)] if enabled[-1] else [pre]
+
+    def _module_part(self, genome, m):
         """Cached [(dst, src, w)] and hidden attrs of module m (ids (module, key))."""
-        hit = parts.get((id(genome), m))
+        hit = self._parts.get((id(genome), m))
         if hit is None:
+            n_inputs, n_outputs, exposed = self.n_inputs, self.n_outputs, self.exposed
             conns, hidden = _extract(genome, n_inputs + len(exposed[m]), n_outputs,
                                      f"module {m} genome {genome.key}")
             edges = []
@@ -271,30 +329,24 @@ def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
                         src = j
                     else:
                         sm, skey = exposed[m][j - n_inputs]
-                        src = (sm, skey) if enabled[sm] else zero
+                        src = (sm, skey) if self.enabled[sm] else self.zero
                 else:
                     src = (m, i)
                 edges.append((o if o < n_outputs else (m, o), src, w))
-            hit = parts[(id(genome), m)] = (
+            hit = self._parts[(id(genome), m)] = (
                 edges, {(m, k): v for k, v in hidden.items()}, genome)  # genome: keeps id alive
         return hit
 
-    def plan(pairs, slot_base, b):
+    def _plan(self, pairs, slot_base, b) -> _Plan:
+        """The pruned, slotted network of modules ``pairs`` [(m, genome)] of individual b,
+        hidden slots from ``slot_base``."""
         incoming, attrs = {}, {}
         for m, genome in pairs:
-            edges, hidden, _ = module_part(genome, m)
+            edges, hidden, _ = self._module_part(genome, m)
             attrs.update(hidden)
             for dst, src, w in edges:
                 incoming.setdefault(dst, []).append((src, w))
-        need, stack = set(), [o for o in range(n_outputs) if o in incoming]
-        while stack:
-            for src, _ in incoming.get(stack.pop(), ()):
-                if isinstance(src, tuple) and src not in need:
-                    if src not in attrs:
-                        raise ControllerError(f"individual {b}: exposed/hidden node "
-                                              f"{src[1]} of module {src[0]} does not exist")
-                    need.add(src)
-                    stack.append(src)
+        need = self._needed(incoming, attrs, b)
         depth = _depths(need, incoming, b)
         order = sorted(need, key=lambda h: (depth[h], h))
         slot = {h: slot_base + i for i, h in enumerate(order)}
@@ -304,41 +356,22 @@ def compile_networks(individuals, n_inputs: int, n_outputs: int, *,
                     np.array([w for _, w in fan], dtype=np.float64))
 
         hidden = [(depth[h], slot[h]) + arrays(incoming.get(h, ())) + attrs[h] for h in order]
-        out = {o: arrays(incoming[o]) for o in range(n_outputs) if o in incoming}
+        out = {o: arrays(incoming[o]) for o in range(self.n_outputs) if o in incoming}
         n_conns = sum(len(r[2]) for r in hidden) + sum(len(v[0]) for v in out.values())
         return _Plan(hidden, out, len(order), n_conns)
 
-    # Frozen prefix shared by many individuals: plan it once, unless the last module
-    # reads exposed prefix nodes (then pruning/depths depend on it: plan jointly).
-    split = n_mod >= 2 and not exposed[-1]
-    per_layer, out_records, n_hidden, n_conns = {}, [], [], []
-    base = n_inputs + 1
-    for b, ind in enumerate(individuals):
-        pairs = [(m, g) for m, g in enumerate(ind) if enabled[m]]
-        if split:
-            key = tuple(id(g) for g in ind[:-1])
-            pre = prefixes.get(key)
-            if pre is None:
-                pre = prefixes[key] = plan(pairs[:-1] if enabled[-1] else pairs, base, b)
-            plans = [pre, plan(pairs[-1:], base + pre.n_hidden, b)] if enabled[-1] else [pre]
-        else:
-            plans = [plan(pairs, base, b)]
-        for p in plans:
-            for depth, slot, src, w, bias, resp, act in p.hidden:
-                per_layer.setdefault(depth, []).append(
-                    (b, slot, (src,), (w,), len(src), bias, resp, act))
-        for o in range(n_outputs):
-            fan = [p.out[o] for p in plans if o in p.out]
-            if fan:
-                out_records.append((b, o, [f[0] for f in fan], [f[1] for f in fan],
-                                    sum(len(f[0]) for f in fan)))
-        n_hidden.append(sum(p.n_hidden for p in plans))
-        n_conns.append(sum(p.n_connections for p in plans))
-    n_slots = base + max(n_hidden, default=0)
-    layers = [_Layer(per_layer[d], n_slots, n_slots, True) for d in sorted(per_layer)]
-    out_layer = _Layer(out_records, n_slots, n_outputs, False)
-    return BatchedNet(len(individuals), n_inputs, n_outputs, n_slots, layers, out_layer,
-                      n_hidden, n_conns)
+    def _needed(self, incoming, attrs, b) -> set:
+        """The hidden nodes on a path to an output; ControllerError for one that does not exist."""
+        need, stack = set(), [o for o in range(self.n_outputs) if o in incoming]
+        while stack:
+            for src, _ in incoming.get(stack.pop(), ()):
+                if isinstance(src, tuple) and src not in need:
+                    if src not in attrs:
+                        raise ControllerError(f"individual {b}: exposed/hidden node "
+                                              f"{src[1]} of module {src[0]} does not exist")
+                    need.add(src)
+                    stack.append(src)
+        return need
 
 
 def _depths(nodes, incoming, b):

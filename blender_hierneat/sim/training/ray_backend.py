@@ -229,6 +229,135 @@ class _Slot:
         self.failed_starts = 0
 
 
+class _Call:
+    """One ``RayEvaluator.evaluate`` call: its chunks queued, given breadth first to ready actors,
+    put back in the queue when an actor is lost; the results and the call's figures (``stats``)."""
+
+    def __init__(self, ev: "RayEvaluator", frozen: list, spans: list, payloads: list, task_d: dict,
+                 seeds: list, serialize_s: float):
+        self.ev, self.ray = ev, ev._ray
+        self.hashes = [h for h, _ in frozen]
+        self.bodies = dict(frozen)
+        self.spans, self.payloads, self.task_d, self.seeds = spans, payloads, task_d, seeds
+        self.queue = collections.deque(range(len(spans)))
+        self.attempts = [0] * len(spans)
+        self.results: list = [None] * len(spans)
+        self.in_flight: dict = {}                 # ref -> (chunk, slot)
+        self.stats = {"chunks": len(spans), "bytes_out": sum(len(p) for p in payloads), "module_bytes_out": 0,
+                      "retries": 0, "serialize_s": serialize_s, "decode_s": 0.0, "eval_s": [],
+                      "workers": ev.num_workers, "pids": set()}
+
+    def run(self) -> np.ndarray:
+        """Every chunk's fitness, in genome order."""
+        from .trainer import Cancelled
+
+        ev, ray = self.ev, self.ray
+        for s in ev._slots:              # refs of an aborted earlier call are stale: forget them
+            s.in_flight = set()
+        hooked = False
+        last_progress = time.monotonic()
+        self.submit()
+        while any(r is None for r in self.results):
+            if ev.after_submit is not None and not hooked:
+                hooked = True
+                ev.after_submit(ev)
+            if ev.cancel is not None and ev.cancel.is_set():
+                for ref in self.in_flight:
+                    ray.cancel(ref, force=False)
+                raise Cancelled()
+            waiting = list(self.in_flight) + [s.ready_ref for s in ev._slots if s.ready_ref is not None]
+            done, _ = ray.wait(waiting, num_returns=1, timeout=1.0)
+            if not done:
+                if time.monotonic() - last_progress > ev.stall_timeout:
+                    raise RayBackendError(f"no result and no worker ready for {ev.stall_timeout:.0f} s "
+                                          f"({sum(r is None for r in self.results)} chunks left); "
+                                          f"is the cluster up?")
+                continue
+            last_progress = time.monotonic()
+            ref = done[0]
+            slot = next((s for s in ev._slots if s.ready_ref == ref), None)
+            if slot is not None:
+                self.actor_started(slot, ref)
+            else:
+                self.chunk_returned(ref)
+        return np.concatenate(self.results)
+
+    def submit(self) -> None:
+        """Breadth first: every ready actor gets a chunk before any gets a second one."""
+        ev, stats = self.ev, self.stats
+        for depth in range(1, ev.max_in_flight + 1):
+            for s in ev._slots:
+                if not (self.queue and s.ready and len(s.in_flight) < depth):
+                    continue
+                c = self.queue.popleft()
+                new = {h: self.bodies[h] for h in self.hashes if h not in s.known}
+                stats["module_bytes_out"] += sum(len(b) for b in new.values())
+                ref = s.actor.evaluate.remote(self.hashes, new, self.payloads[c], self.task_d, self.seeds, ev.wire)
+                s.known = set(self.hashes)           # actor calls run in submission order
+                s.in_flight.add(ref)
+                self.in_flight[ref] = (c, s)
+
+    def actor_started(self, slot: _Slot, ref) -> None:
+        """A replacement actor answered (or failed to start: start another, up to max_attempts)."""
+        ev, ray = self.ev, self.ray
+        slot.ready_ref = None
+        try:
+            info = ray.get(ref)
+        except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError) as exc:
+            slot.failed_starts += 1
+            if slot.failed_starts >= ev.max_attempts:
+                raise RayBackendError(f"a replacement worker failed to start {slot.failed_starts} "
+                                      f"times: {str(exc).splitlines()[0][:300]}") from None
+            ev._spawn(slot)
+            return
+        ev._check_info(slot, info)
+        slot.ready = True
+        slot.failed_starts = 0
+        self.submit()
+
+    def chunk_returned(self, ref) -> None:
+        """A chunk's result, or its actor's loss (the chunk goes back in the queue)."""
+        ray = self.ray
+        c, slot = self.in_flight[ref]
+        try:
+            out = ray.get(ref)
+        except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError,
+                ray.exceptions.WorkerCrashedError, ray.exceptions.ObjectLostError) as exc:
+            self.lost(slot, f"{type(exc).__name__}: {str(exc).splitlines()[0][:300] if str(exc) else ''}")
+            self.submit()
+            return
+        except ray.exceptions.RayTaskError as exc:           # an exception inside our code: no retry
+            a, b = self.spans[c]
+            raise RayBackendError(f"worker failed evaluating genomes {a}..{b - 1}: "
+                                  f"{exc.cause if hasattr(exc, 'cause') else exc}") from None
+        del self.in_flight[ref]
+        slot.in_flight.discard(ref)
+        self.results[c] = out["fitness"]
+        self.stats["pids"].add(out["pid"])
+        self.stats["decode_s"] += out["decode_s"]
+        self.stats["eval_s"].append(out["eval_s"])
+        self.submit()
+
+    def lost(self, slot: _Slot, why: str) -> None:
+        """The slot's actor is gone: requeue its chunks, start a replacement."""
+        ev = self.ev
+        for ref in list(slot.in_flight):
+            c, _ = self.in_flight.pop(ref)
+            self.attempts[c] += 1
+            if self.attempts[c] >= ev.max_attempts:
+                a, b = self.spans[c]
+                raise RayBackendError(f"genomes {a}..{b - 1} took down {self.attempts[c]} workers in a row "
+                                      f"(last: {why}); giving up")
+            self.queue.appendleft(c)
+            self.stats["retries"] += 1
+            ev.retries += 1
+        try:
+            self.ray.kill(slot.actor)
+        except Exception:
+            pass
+        ev._spawn(slot)
+
+
 class RayEvaluator:
     """``evaluate(frozen_modules, genomes, task, seeds)`` on Ray actors; same values as ``local_fitness``.
 
@@ -416,127 +545,26 @@ class RayEvaluator:
 
     def evaluate(self, frozen_modules: Sequence, genomes: list, task, seeds: Sequence[int]) -> np.ndarray:
         """Mean fitness per genome (with the frozen modules), one episode per seed: = local_fitness."""
-        from ..neat.serial import genome_to_dict
-        from .trainer import Cancelled
-
-        ray = self._ray
         t_start = time.perf_counter()
         self.calls += 1
         if not genomes:
             return np.zeros(0)
         frozen = [self._module(m) for m in frozen_modules]
-        hashes = [h for h, _ in frozen]
-        bodies = dict(frozen)
         spans = self._chunks(genomes)
+        payloads = self._payloads(genomes, spans)
+        call = _Call(self, frozen, spans, payloads, task.to_dict(), [int(s) for s in seeds],
+                     time.perf_counter() - t_start)
+        fit = call.run()
+        call.stats["bytes_in"] = int(fit.nbytes)
+        call.stats["seconds"] = time.perf_counter() - t_start
+        self.last_stats = call.stats
+        return fit
+
+    def _payloads(self, genomes: list, spans: list) -> list[bytes]:
+        """Each chunk's genomes as JSON bytes in the wire form (see the module docstring)."""
+        from ..neat.serial import genome_to_dict
+
         if self.wire == "network":
             no = self.layout.n_outputs
-            payloads = [_dumps([network_form(g, no) for g in genomes[a:b]]) for a, b in spans]
-        else:
-            payloads = [_dumps([genome_to_dict(g, self.config) for g in genomes[a:b]]) for a, b in spans]
-        task_d = task.to_dict()
-        seeds = [int(s) for s in seeds]
-        t_ser = time.perf_counter() - t_start
-
-        for s in self._slots:              # refs of an aborted earlier call are stale: forget them
-            s.in_flight = set()
-        queue = collections.deque(range(len(spans)))
-        attempts = [0] * len(spans)
-        results: list = [None] * len(spans)
-        in_flight: dict = {}                 # ref -> (chunk, slot)
-        stats = {"chunks": len(spans), "bytes_out": sum(len(p) for p in payloads), "module_bytes_out": 0,
-                 "retries": 0, "serialize_s": t_ser, "decode_s": 0.0, "eval_s": [], "workers": self.num_workers,
-                 "pids": set()}
-        hooked = False
-        last_progress = time.monotonic()
-
-        def submit():
-            # breadth first: every ready actor gets a chunk before any gets a second one
-            for depth in range(1, self.max_in_flight + 1):
-                for s in self._slots:
-                    if not (queue and s.ready and len(s.in_flight) < depth):
-                        continue
-                    c = queue.popleft()
-                    new = {h: bodies[h] for h in hashes if h not in s.known}
-                    stats["module_bytes_out"] += sum(len(b) for b in new.values())
-                    ref = s.actor.evaluate.remote(hashes, new, payloads[c], task_d, seeds, self.wire)
-                    s.known = set(hashes)           # actor calls run in submission order
-                    s.in_flight.add(ref)
-                    in_flight[ref] = (c, s)
-
-        def lost(slot: _Slot, chunk: Optional[int], why: str) -> None:
-            """The slot's actor is gone: requeue its chunks, start a replacement."""
-            for ref in list(slot.in_flight):
-                c, _ = in_flight.pop(ref)
-                attempts[c] += 1
-                if attempts[c] >= self.max_attempts:
-                    a, b = spans[c]
-                    raise RayBackendError(f"genomes {a}..{b - 1} took down {attempts[c]} workers in a row "
-                                          f"(last: {why}); giving up")
-                queue.appendleft(c)
-                stats["retries"] += 1
-                self.retries += 1
-            try:
-                ray.kill(slot.actor)
-            except Exception:
-                pass
-            self._spawn(slot)
-
-        submit()
-        while any(r is None for r in results):
-            if self.after_submit is not None and not hooked:
-                hooked = True
-                self.after_submit(self)
-            if self.cancel is not None and self.cancel.is_set():
-                for ref in in_flight:
-                    ray.cancel(ref, force=False)
-                raise Cancelled()
-            waiting = list(in_flight) + [s.ready_ref for s in self._slots if s.ready_ref is not None]
-            done, _ = ray.wait(waiting, num_returns=1, timeout=1.0)
-            if not done:
-                if time.monotonic() - last_progress > self.stall_timeout:
-                    raise RayBackendError(f"no result and no worker ready for {self.stall_timeout:.0f} s "
-                                          f"({sum(r is None for r in results)} chunks left); is the cluster up?")
-                continue
-            last_progress = time.monotonic()
-            ref = done[0]
-            slot = next((s for s in self._slots if s.ready_ref == ref), None)
-            if slot is not None:                                   # a replacement actor came up
-                slot.ready_ref = None
-                try:
-                    info = ray.get(ref)
-                except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError) as exc:
-                    slot.failed_starts += 1
-                    if slot.failed_starts >= self.max_attempts:
-                        raise RayBackendError(f"a replacement worker failed to start {slot.failed_starts} "
-                                              f"times: {str(exc).splitlines()[0][:300]}") from None
-                    self._spawn(slot)
-                    continue
-                self._check_info(slot, info)
-                slot.ready = True
-                slot.failed_starts = 0
-                submit()
-                continue
-            c, slot = in_flight[ref]
-            try:
-                out = ray.get(ref)
-            except (ray.exceptions.RayActorError, ray.exceptions.ActorUnavailableError,
-                    ray.exceptions.WorkerCrashedError, ray.exceptions.ObjectLostError) as exc:
-                lost(slot, c, f"{type(exc).__name__}: {str(exc).splitlines()[0][:300] if str(exc) else ''}")
-                submit()
-                continue
-            except ray.exceptions.RayTaskError as exc:           # an exception inside our code: no retry
-                raise RayBackendError(f"worker failed evaluating genomes {spans[c][0]}..{spans[c][1] - 1}: "
-                                      f"{exc.cause if hasattr(exc, 'cause') else exc}") from None
-            del in_flight[ref]
-            slot.in_flight.discard(ref)
-            results[c] = out["fitness"]
-            stats["pids"].add(out["pid"])
-            stats["decode_s"] += out["decode_s"]
-            stats["eval_s"].append(out["eval_s"])
-            submit()
-
-        fit = np.concatenate(results)
-        stats["bytes_in"] = int(fit.nbytes)
-        stats["seconds"] = time.perf_counter() - t_start
-        self.last_stats = stats
-        return fit
+            return [_dumps([network_form(g, no) for g in genomes[a:b]]) for a, b in spans]
+        return [_dumps([genome_to_dict(g, self.config) for g in genomes[a:b]]) for a, b in spans]

@@ -86,3 +86,28 @@ def test_check_rig_cli(tmp_path):
     assert "humanoid16: 16 bodies, 31 DoFs" in r.stdout and "stands 2 s under PD alone" in r.stdout
     assert json.loads(out.read_text())["stands"] is True
     assert RigCheck.__dataclass_fields__.keys() <= json.loads(out.read_text()).keys()
+
+
+def test_feet_without_a_support_polygon_are_named_without_a_bogus_distance():
+    """Round feet (a ball each: an upright capsule 0.2 mm long; the toes' balls smaller, above the floor): only two
+    points touch at rest, so there is no polygon to measure the COM against, and the report says so
+    (it used to print 'inf cm outside the polygon', then '-100.0 cm inside')."""
+    import dataclasses
+
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.util.geometry import forward_kinematics
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    r = spec.roles
+    _, xquat = forward_kinematics(spec.bodies)
+    for b, q in zip(spec.bodies, xquat):
+        if b.name in (r.left_foot, r.right_foot, r.left_toes, r.right_toes):
+            radius = 0.05 if b.name in (r.left_foot, r.right_foot) else 0.02
+            upright = (float(q[0]), -float(q[1]), -float(q[2]), -float(q[3]))   # the capsule's axis: world z
+            b.colliders = [dataclasses.replace(b.colliders[0], type="capsule", size=(radius, 1e-4), quat=upright)]
+    check = check_rig(spec.validate(), seconds=20.0)
+    assert not check.stands and check.failure == "no support polygon"
+    assert check.com_margin_m is None
+    text = check.text()
+    assert "no support polygon at rest" in text and "inf" not in text and "-100" not in text
+    assert json.loads(json.dumps(check.to_dict()))["com_margin_m"] is None

@@ -150,7 +150,7 @@ class RigCheck:
     upright_s: float
     stands: bool
     max_com_drift_m: float
-    com_margin_m: float                 # at rest: distance of the COM inside the support polygon
+    com_margin_m: Optional[float]       # at rest: distance of the COM inside the support polygon (None: no polygon)
     warnings: dict = field(default_factory=dict)
     failure: Optional[str] = None
     cause: Optional[str] = None
@@ -176,7 +176,10 @@ class RigCheck:
             lines += [f"  {p.body1} - {p.body2} ({1000 * p.distance_m:+.1f} mm)" for p in self.excluded_pairs]
         else:
             lines.append("no body pairs overlap at rest")
-        lines.append(f"centre of mass {100 * self.com_margin_m:+.1f} cm inside the support polygon at rest")
+        if self.com_margin_m is None:
+            lines.append("no support polygon at rest: fewer than three collider points at the floor")
+        else:
+            lines.append(f"centre of mass {100 * self.com_margin_m:+.1f} cm inside the support polygon at rest")
         lines.append(self.summary)
         return "\n".join(lines)
 
@@ -244,10 +247,10 @@ def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = Non
         cause = "bodies in contact at rest push apart from t = 0: " + ", ".join(f"{a} - {b}" for a, b in touching)
         if run.fall_step is None and run.diverged_step is None:
             cause += " (it stays upright, pushed)"
-    elif len(hull) < 3:
+    elif not stands and len(hull) < 3:
         failure = "no support polygon"
         cause = "at rest fewer than three collider points touch the floor (the feet do not stand flat)"
-    elif margin < 0:
+    elif not stands and margin < 0:
         failure = "centre of mass outside the support polygon"
         cause = (f"at rest the centre of mass is {100 * -margin:.1f} cm outside the polygon of the foot contacts "
                  f"(the feet do not reach under the body)")
@@ -274,5 +277,5 @@ def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = Non
                     total_mass_kg=round(spec.total_mass, 4), masses=mass_rows(spec), excluded_pairs=excluded,
                     seconds=float(seconds), upright_s=upright, stands=stands,
                     max_com_drift_m=round(run.max_com_drift, 4),
-                    com_margin_m=round(margin, 4) if math.isfinite(margin) else -1.0,
+                    com_margin_m=round(margin, 4) if len(hull) >= 3 else None,
                     warnings=run.warnings, failure=failure, cause=cause, notes=spec.notes)

@@ -67,6 +67,22 @@ def _fcurve_factory(obj: bpy.types.Object, action: bpy.types.Action):
     return new_slotted
 
 
+def object_fcurves(obj: bpy.types.Object) -> list:
+    """The F-curves of ``obj``'s active action that animate ``obj`` (its slot's channelbag on
+    Blender 4.4+, the action's F-curves before); [] without an action (or slot)."""
+    ad = obj.animation_data
+    action = ad.action if ad is not None else None
+    if action is None:
+        return []
+    if _LEGACY:
+        return list(action.fcurves)
+    from bpy_extras import anim_utils
+
+    slot = ad.action_slot
+    bag = anim_utils.action_get_channelbag_for_slot(action, slot) if slot is not None else None
+    return list(bag.fcurves) if bag is not None else []
+
+
 _LINEAR = None
 
 

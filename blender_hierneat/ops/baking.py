@@ -1,27 +1,45 @@
-"""Bake Controller in a worker process: Blender stays responsive while the controller is simulated.
+"""Bake Controller without blocking Blender: the controller is read in a thread, the reach target
+sampled, the motion simulated in a worker process, the trajectory read in a thread; only the keys
+are written on the main thread.
 
-``hierneat.bake`` (a controller, in a window) starts the worker
-(:func:`..sim.training.jobs.start_play_job`: ``python -m blender_hierneat.sim play``), a timer
-polls it every 0.1 s (progress on ``window_manager.hierneat_bake``, the sidebar redrawn) and,
-when the trajectory arrives, the keys are written (:func:`.bake.bake_trajectory`, tens of ms
-for 16 bones x 1000 frames) and the outcome is reported in the status bar and the Info log.
-``hierneat.bake_cancel`` stops the worker. In background mode (no timers) the bake simulates in
-Blender's own process, as before.
+``hierneat.bake`` (a controller, in a window) calls :func:`start` and returns. A timer (every
+0.1 s) takes the bake through its phases, each tick short:
+
+1. ``load``: a thread reads and checks the controller (``playback.load_controller``) and the worker's
+   interpreter; the tick then checks the armature against the controller's rig;
+2. ``sample``: the reach target's world position on the scene frames
+   (:class:`.playback.TargetSampler`: from F-curves at once, else ``frame_set`` a few frames a tick
+   with the current frame restored);
+3. ``simulate``: the worker (:func:`..sim.training.jobs.start_play_job`,
+   ``python -m blender_hierneat.sim play``) with progress on ``window_manager.hierneat_bake``;
+4. ``read``: a thread parses the trajectory; then the keys are written
+   (:func:`.bake.bake_trajectory`, tens of ms for 16 bones x 1000 frames) and the outcome is
+   reported in the status bar and the Info log.
+
+``hierneat.bake_cancel`` stops it in any phase. In background mode (no timers) the bake runs in
+Blender's own process, as before (``HIERNEAT_OT_bake``).
 """
 
 # No `from __future__ import annotations`: Blender reads the property annotations as objects.
 import os
 import tempfile
+import threading
 import traceback
 from typing import Optional
 
 import bpy
 from bpy.props import EnumProperty, FloatProperty, StringProperty
 
+from ..sim.control.trajectory import TrajectoryError
+from ..sim.neat.genome import ControllerError
+from ..sim.rig.spec import RigError
 from ..sim.training import jobs
 from . import deps
 
+_USER_ERRORS = (TrajectoryError, ControllerError, RigError, ValueError, OSError)
+
 POLL_SECONDS = 0.1
+SAMPLE_BUDGET_S = 0.03          # frame_set sampling of a reach target: at most this much a tick
 STATES = (("IDLE", "Idle", ""), ("RUNNING", "Running", ""), ("DONE", "Done", ""),
           ("CANCELLED", "Cancelled", ""), ("FAILED", "Failed", ""))
 
@@ -35,59 +53,123 @@ class HIERNEAT_PG_bake(bpy.types.PropertyGroup):
 
 
 class _Pending:
-    """What the finished worker's trajectory is keyed onto, and how the report reads."""
+    """One bake under way: what it plays, on what, and how far it got (``phase``)."""
 
-    def __init__(self, job: jobs.PlayJob, scene: str, armature: str, describe: str, save_trajectory: str):
-        self.job, self.scene, self.armature = job, scene, armature
-        self.describe, self.save_trajectory = describe, save_trajectory
-        self.loader = None              # the thread reading the finished trajectory (off the main thread)
+    def __init__(self, scene: str, armature: str, controller: str, request, target: str, save_trajectory: str,
+                 interpreter: str):
+        self.scene, self.armature, self.controller = scene, armature, controller
+        self.request, self.target, self.save_trajectory = request, target, save_trajectory
+        self.interpreter = interpreter
+        self.phase = "load"
+        self.ctl = None
+        self.describe = ""
+        self.full_request = None       # the request completed by the scene (target positions, pushes)
+        self.sampler = None            # the reach target's TargetSampler; its positions go to frames ``at``
+        self.at = None
+        self.timing = None             # (frame_start, fps, seconds, steps)
+        self.job: Optional[jobs.PlayJob] = None
+        self.thread: Optional[threading.Thread] = None
         self.trajectory = None
-        self.load_error = None
+        self.error: Optional[BaseException] = None
+        self.cancelled = False
 
-    def load_in_background(self) -> None:
-        """Parse and check the worker's trajectory file in a thread (the main thread only keys it)."""
-        import threading
-
-        from ..sim.control.trajectory import Trajectory
-
-        def load():
+    def in_thread(self, fn) -> None:
+        """Run ``fn()`` in a daemon thread; an exception lands in ``self.error``."""
+        def run():
             try:
-                self.trajectory = Trajectory.load(self.job.trajectory_path)
-                if self.save_trajectory:
-                    self.trajectory.save(self.save_trajectory)
-            except Exception as exc:
-                self.load_error = exc
+                fn()
+            except BaseException as exc:       # reported by the tick, whatever it is
+                self.error = exc
 
-        self.loader = threading.Thread(target=load, name="hierneat-bake-load", daemon=True)
-        self.loader.start()
+        self.thread = threading.Thread(target=run, name=f"hierneat-bake-{self.phase}", daemon=True)
+        self.thread.start()
+
+    @property
+    def busy(self) -> bool:
+        return self.thread is not None and self.thread.is_alive()
 
 
 _pending: Optional[_Pending] = None
 
 
 def running() -> bool:
-    """A bake is under way: simulating, or its trajectory not yet keyed."""
+    """A bake is under way: reading, sampling, simulating, or its trajectory not yet keyed."""
     return _pending is not None
 
 
-def start(context: bpy.types.Context, arm: bpy.types.Object, controller: str, request, describe: str,
-          save_trajectory: str = "") -> jobs.PlayJob:
-    """Start the bake worker: ``controller`` played as ``request`` (a complete PlaybackRequest,
-    :func:`.playback.scene_request`) for ``arm``; the keys are written when its trajectory arrives."""
+def start(context: bpy.types.Context, arm: bpy.types.Object, controller: str, request, target, save_trajectory=""):
+    """Start baking ``controller`` (a file) as ``request`` (the panel's PlaybackRequest) onto ``arm``
+    over the scene's frame range, ``target`` the reach target object (or None). Returns at once;
+    what can be checked without reading the controller (frame range, placed pushes) raises here."""
     global _pending
+    from . import playback
     from .training import job_preferences
 
     if running():
         raise ValueError("a bake is running; cancel it first")
+    scene = context.scene
+    if scene.frame_end < scene.frame_start:
+        raise ValueError(f"the frame range {scene.frame_start}..{scene.frame_end} is empty")
+    playback.scene_pushes(scene, scene.frame_start, playback.scene_fps(scene))    # a bad placed push: say so now
     interpreter, _ = job_preferences(context)
-    folder = tempfile.mkdtemp(prefix="hierneat_bake_")
-    job = jobs.start_play_job(folder, controller, request, interpreter)
-    _pending = _Pending(job, context.scene.name, arm.name, describe, save_trajectory)
+    if not interpreter:
+        raise OSError("no Python interpreter found for the bake worker; set one in the add-on preferences")
+    p = _Pending(scene.name, arm.name, controller, request, target.name if target is not None else "",
+                 save_trajectory, interpreter)
+
+    def load():
+        p.ctl = playback.load_controller(controller)
+        jobs.check_interpreter(interpreter)
+
+    p.in_thread(load)
+    _pending = p
     state = context.window_manager.hierneat_bake
-    state.state, state.progress, state.message = "RUNNING", 0.0, f"simulating {request.seconds:.1f} s"
+    state.state, state.progress, state.message = "RUNNING", 0.0, "reading the controller"
     if not bpy.app.timers.is_registered(_tick):
         bpy.app.timers.register(_tick, first_interval=POLL_SECONDS, persistent=True)
-    return job
+
+
+def _objects(p: _Pending):
+    scene = bpy.data.scenes.get(p.scene)
+    arm = bpy.data.objects.get(p.armature)
+    if scene is None or arm is None:
+        raise ValueError(f"the armature {p.armature!r} or scene {p.scene!r} is gone")
+    return scene, arm
+
+
+def _loaded(p: _Pending, state) -> None:
+    """The controller is read: check the armature, set up the target's sampling."""
+    from . import bake as bake_mod
+    from . import playback
+
+    scene, arm = _objects(p)
+    ctl = p.ctl
+    bake_mod.check_bake_target(arm, [b.bone for b in ctl.spec.bodies],
+                               f"the controller (trained on rig {ctl.spec.name!r})")
+    target = bpy.data.objects.get(p.target) if p.target else None
+    if p.target and target is None:
+        raise ValueError(f"the reach target {p.target!r} is gone")
+    p.describe = playback.describe_request(ctl, p.request, target)
+    p.timing = playback.scene_timing(scene, ctl)
+    frame_start, fps, _, steps = p.timing
+    if p.request.reach and target is not None:
+        p.at, frames = playback.target_frames(frame_start, fps, steps, ctl.sim.control_hz)
+        p.sampler = playback.TargetSampler(scene, target, frames)
+    p.phase = "sample"
+    state.message = "sampling the reach target"
+
+
+def _sampled(p: _Pending, state) -> None:
+    """The target is sampled: start the worker."""
+    from . import playback
+
+    scene, arm = _objects(p)
+    positions = playback.positions_at(p.at, p.sampler.frames, p.sampler.positions) if p.sampler else None
+    p.full_request = playback.scene_request(scene, arm, p.ctl, p.request, target_positions=positions)
+    folder = tempfile.mkdtemp(prefix="hierneat_bake_")
+    p.job = jobs.start_play_job(folder, p.controller, p.full_request, p.interpreter)
+    p.phase = "simulate"
+    state.message = f"simulating {p.full_request.seconds:.1f} s"
 
 
 def _finish(p: _Pending, st: jobs.PlayStatus) -> tuple:
@@ -96,12 +178,9 @@ def _finish(p: _Pending, st: jobs.PlayStatus) -> tuple:
 
     if st.state != jobs.DONE:
         return ("WARNING", "bake cancelled") if st.state == jobs.CANCELLED else ("ERROR", f"bake failed: {st.message}")
-    scene = bpy.data.scenes.get(p.scene)
-    arm = bpy.data.objects.get(p.armature)
-    if scene is None or arm is None:
-        return "ERROR", f"bake failed: the armature {p.armature!r} or scene {p.scene!r} is gone"
-    if p.load_error is not None:
-        raise p.load_error
+    scene, arm = _objects(p)
+    if p.error is not None:
+        raise p.error
     traj = p.trajectory
     action = bake_mod.bake_trajectory(arm, traj, scene=scene)
     frames, _ = bake_mod.sample_frames(traj, scene.frame_start, scene.frame_end, bake_mod.scene_fps(scene))
@@ -110,38 +189,78 @@ def _finish(p: _Pending, st: jobs.PlayStatus) -> tuple:
                     f"({p.describe}: {text})")
 
 
+def _advance(p: _Pending, state) -> Optional[tuple]:
+    """One tick of the bake: returns (report level, message) when it has ended, else None.
+    Every step here is short: the long ones run in a thread or the worker."""
+    if p.cancelled:
+        if p.job is not None and p.job.process.poll() is None:
+            return None                                  # the worker is stopping
+        return "WARNING", "bake cancelled"
+    if p.busy:
+        return None
+    if p.phase == "load":
+        if p.error is not None:
+            if not isinstance(p.error, _USER_ERRORS):
+                traceback.print_exception(p.error)
+            return "ERROR", f"bake failed: {p.error}"
+        _loaded(p, state)
+        return None                        # the sampling (or the worker's start) next tick
+    if p.phase == "sample":
+        if p.sampler is not None and not p.sampler.done:
+            p.sampler.step(SAMPLE_BUDGET_S)
+            if not p.sampler.done:
+                state.message = f"sampling the reach target: {int(100 * p.sampler.progress)}%"
+                return None
+        _sampled(p, state)
+        return None
+    st = jobs.poll_play_job(p.job)
+    state.progress = st.progress
+    if st.state == jobs.DONE and p.phase == "simulate":
+        p.phase = "read"
+        state.message = "writing the keys"
+
+        def read():
+            from ..sim.control.trajectory import Trajectory
+
+            p.trajectory = Trajectory.load(p.job.trajectory_path)
+            if p.save_trajectory:
+                p.trajectory.save(p.save_trajectory)
+
+        p.in_thread(read)
+        return None
+    if st.finished:
+        return _finish(p, st)
+    return None
+
+
 def _tick() -> Optional[float]:
     global _pending
     p = _pending
     if p is None:
         return None
-    changed = True
+    wm = bpy.context.window_manager
+    state = wm.hierneat_bake
+    before = (state.progress, state.message)
     try:
-        st = jobs.poll_play_job(p.job)
-        wm = bpy.context.window_manager
-        state = wm.hierneat_bake
-        changed = st.finished or abs(state.progress - st.progress) >= 0.01
-        state.progress = st.progress
-        if st.state == jobs.DONE and p.loader is None:
-            p.load_in_background()
-            state.message = "writing the keys"
-        if st.finished and p.loader is not None and p.loader.is_alive():
-            return POLL_SECONDS
-        if st.finished:
-            try:
-                level, message = _finish(p, st)
-            except Exception as exc:          # a bad trajectory, a bone gone: say so, keep Blender up
+        try:
+            outcome = _advance(p, state)
+        except Exception as exc:          # a bad trajectory, a bone gone, a wrong rig: say so, keep Blender up
+            if not isinstance(exc, _USER_ERRORS):
                 traceback.print_exc()
-                level, message = "ERROR", f"bake failed: {exc}"
+            outcome = "ERROR", f"bake failed: {exc}"
+        if outcome is not None:
+            level, message = outcome
             state.state = {"INFO": "DONE", "WARNING": "CANCELLED"}.get(level, "FAILED")
             state.message = message
             _pending = None
-            _cleanup(p.job.folder)
+            if p.job is not None:
+                jobs.cancel_job(p.job)                 # a failure before it ended: do not leave it running
+                _cleanup(p.job.folder)
             deps.report(level, message)
     except Exception:
         traceback.print_exc()
-    if changed:                               # a redraw costs a window composite: only when the bar moves
-        from .training import redraw_sidebars
+    if _pending is None or abs(state.progress - before[0]) >= 0.01 or state.message != before[1]:
+        from .training import redraw_sidebars     # a redraw costs a window composite: only when it changed
 
         redraw_sidebars()
     jobs.forget_finished()
@@ -156,8 +275,11 @@ def _cleanup(folder: str) -> None:
 
 
 def cancel() -> None:
+    """Stop the running bake in whatever phase it is (a reading thread is left to finish unused)."""
     if running():
-        jobs.cancel_job(_pending.job)
+        _pending.cancelled = True
+        if _pending.job is not None:
+            jobs.cancel_job(_pending.job)
         bpy.context.window_manager.hierneat_bake.message = "cancelling"
 
 
@@ -199,7 +321,9 @@ def draw_bake(layout: bpy.types.UILayout, context: bpy.types.Context) -> bool:
 def _stop() -> None:
     global _pending
     if running():
-        jobs.cancel_job(_pending.job)
+        _pending.cancelled = True
+        if _pending.job is not None:
+            jobs.cancel_job(_pending.job)
     _pending = None
 
 

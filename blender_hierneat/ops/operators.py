@@ -192,25 +192,23 @@ class HIERNEAT_OT_bake(bpy.types.Operator):
                 path = self.controller or pb.controller_path or context.window_manager.hierneat_job.controller
                 if not path:
                     raise RigError("no controller: train one, or choose a controller file in the panel")
+                request = playback_request(pb)
+                target = pb.reach_target if request.reach else None
+                save = resolve_path(self.save_trajectory, "trajectory output path") if self.save_trajectory else ""
+                if self.worker == "WORKER" or (self.worker == "AUTO" and not bpy.app.background):
+                    # the controller is read, the target sampled and the motion simulated off the
+                    # main thread or a few frames a timer tick (.baking); the keys come when it is done
+                    baking.start(context, arm, resolve_path(path, "controller file"), request, target, save)
+                    self.report({"INFO"}, "baking in the background: the keys are written when the "
+                                          "simulation is done")
+                    return {"FINISHED"}
                 ctl = playback_mod.load_controller(resolve_path(path, "controller file"))
                 bake_mod.check_bake_target(arm, [b.bone for b in ctl.spec.bodies],   # before simulating
                                            f"the controller (trained on rig {ctl.spec.name!r})")
-                request = playback_request(pb)
-                target = pb.reach_target if request.reach else None
-                on = [m.name for m, f in zip(ctl.modules, ctl.enabled_flags(request.modules)) if f]
-                what = (f"modules {', '.join(on) or 'none (PD only)'}"
-                        f"{'; pushes' if request.pushes else ''}"
-                        f"{'; reach target ' + (repr(target.name) if target else 'random') if request.reach else ''}")
-                if self.worker == "WORKER" or (self.worker == "AUTO" and not bpy.app.background):
-                    full = playback_mod.scene_request(scene, arm, ctl, request, target=target)
-                    save = resolve_path(self.save_trajectory, "trajectory output path") if self.save_trajectory else ""
-                    job = baking.start(context, arm, resolve_path(path, "controller file"), full, what, save)
-                    self.report({"INFO"}, f"baking in the background ({full.seconds:.1f} s of simulation, "
-                                          f"worker pid {job.pid})")
-                    return {"FINISHED"}
                 full = playback_mod.scene_request(scene, arm, ctl, request, target=target)
                 traj, result = sim_playback.play(ctl, full)
-                what += f": {playback_mod.describe(ctl, traj, result, full)}"
+                what = f"{playback_mod.describe_request(ctl, request, target)}: " \
+                       f"{playback_mod.describe(ctl, traj, result, full)}"
             if self.save_trajectory:
                 traj.save(resolve_path(self.save_trajectory, "trajectory output path"))
             action = bake_mod.bake_trajectory(arm, traj, scene=scene)

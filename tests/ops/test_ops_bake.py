@@ -1,7 +1,6 @@
 """Baking a Trajectory onto an armature: poses, speed, scene range and fps, errors."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -104,25 +103,35 @@ def test_bake_resamples_to_the_scene_fps_and_stops_at_the_trajectory_end():
     assert_pose_matches(obj, spec, sub, 1, [0, 7, 25])
 
 
-def test_bake_16_bones_1000_frames_is_fast():
+def test_bake_16_bones_1000_frames_keys_every_frame_linearly_and_a_rebake_replaces_it():
+    """What a long bake writes (its speed is benchmarks/bench_bake.py's figure): one key per frame
+    on every channel, linear, the trajectory's own quaternions, the poses it describes."""
+    from blender_hierneat.ops.bake import object_fcurves
+
     assert bpy.ops.hierneat.add_humanoid() == {"FINISHED"}
     obj = bpy.context.active_object
     spec = RigSpec.load(DEFAULT_RIG)
     scene = bpy.context.scene
     scene.frame_start, scene.frame_end = 1, 1000
+    scene.render.fps, scene.render.fps_base = 24, 1.0
     traj = random_trajectory(spec, 1000)
-    bake_trajectory(obj, traj)                      # warm-up (first F-curve creation, imports)
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        action = bake_trajectory(obj, traj)
-        times.append(time.perf_counter() - t0)
-    best = min(times)
-    print(f"\nbake 16 bones x 1000 frames: best {best * 1000:.1f} ms of {[round(t * 1000, 1) for t in times]} ms "
-          f"(target <= 200 ms)")
+    bake_trajectory(obj, traj)
+    action = bake_trajectory(obj, traj)
+    assert len(bpy.data.actions) == 1 and obj.animation_data.action == action   # the earlier bake replaced
     assert tuple(action.frame_range) == (1.0, 1000.0)
-    assert len(bpy.data.actions) == 1          # re-baking replaces the earlier baked action
-    assert best < 0.2, f"bake took {best:.3f} s"
+    curves = object_fcurves(obj)
+    assert len(curves) == 16 * 4 + 3
+    frames = np.arange(1, 1001, dtype=np.float32)
+    for fc in curves:
+        co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+        fc.keyframe_points.foreach_get("co", co)
+        assert np.array_equal(co[0::2], frames), fc.data_path
+        assert {k.interpolation for k in fc.keyframe_points} == {"LINEAR"}, fc.data_path
+        if fc.data_path.endswith("rotation_quaternion"):
+            bone = fc.data_path.split('"')[1]
+            q = make_continuous(traj.rotations[bone])
+            assert np.allclose(co[1::2], q[:, fc.array_index], atol=1e-6), fc.data_path
+    assert_pose_matches(obj, spec, traj, 1, [0, 1, 499, 998, 999])
 
 
 def test_bake_operator_from_a_file(tmp_path):

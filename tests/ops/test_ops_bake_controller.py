@@ -9,6 +9,7 @@ bpy = pytest.importorskip("bpy", reason=BPY_REASON)
 from ops_helpers import addon, fresh_blender_file  # noqa: E402,F401 - fixtures
 
 from blender_hierneat.ops import playback as playback_mod  # noqa: E402
+from blender_hierneat.ops.bake import object_fcurves as _fcurves  # noqa: E402
 from blender_hierneat.ops.props import playback_request  # noqa: E402
 from blender_hierneat.sim.control import playback as sim_playback  # noqa: E402
 from blender_hierneat.sim.control.trajectory import Trajectory  # noqa: E402
@@ -17,15 +18,6 @@ from blender_hierneat.sim.control.trajectory import Trajectory  # noqa: E402
 @pytest.fixture(scope="module")
 def controller(tmp_path_factory):
     return train_controller_cli(tmp_path_factory.mktemp("ctl"))
-
-
-def _fcurves(obj):
-    action = obj.animation_data.action
-    if bpy.app.version >= (4, 4, 0):
-        from bpy_extras import anim_utils
-
-        return list(anim_utils.action_get_channelbag_for_slot(action, obj.animation_data.action_slot).fcurves)
-    return list(action.fcurves)
 
 
 def _scene(frames=(1, 60), fps=30):
@@ -44,8 +36,7 @@ def _animated_empty(scene, start, end, a=(0.25, -0.45, 1.25), b=(0.45, -0.3, 1.4
     empty.keyframe_insert("location", frame=start)
     empty.location = b
     empty.keyframe_insert("location", frame=end)
-    for fc in (empty.animation_data.action.fcurves if bpy.app.version < (4, 4, 0) else
-               _fcurves(empty)):
+    for fc in _fcurves(empty):
         for k in fc.keyframe_points:
             k.interpolation = "LINEAR"
     return empty
@@ -177,10 +168,8 @@ def _follow_bake(timeout=120.0):
 
 
 def test_bake_in_the_worker_returns_at_once_and_keys_what_this_process_would(controller, tmp_path):
-    """Same scene, same seed: the worker's trajectory is the in-process one (keys equal), and the
-    operator returns before the simulation is done."""
-    import time
-
+    """Same scene, same seed: the worker's trajectory is the in-process one (keys equal); the
+    operator returns before the controller is read (a thread reads it) and the timer does the rest."""
     from blender_hierneat.ops import baking
 
     arm, scene = _scene(frames=(1, 90))
@@ -192,21 +181,44 @@ def test_bake_in_the_worker_returns_at_once_and_keys_what_this_process_would(con
     here, there = tmp_path / "here.json", tmp_path / "there.json"
     assert bpy.ops.hierneat.bake(worker="HERE", save_trajectory=str(here)) == {"FINISHED"}
     keys_here = _poses(arm, scene)
+    playback_mod._CONTROLLERS.clear()                               # not read yet when the operator returns
     assert bpy.ops.hierneat.bake(worker="WORKER", save_trajectory=str(there)) == {"FINISHED"}
-    assert baking.running() and baking._pending.job.process.poll() is None     # returned while it simulates
-    job = baking._pending.job
+    pending = baking._pending
+    assert baking.running() and pending.phase == "load" and pending.job is None
+    assert bpy.context.window_manager.hierneat_bake.message == "reading the controller"
     assert not bpy.ops.hierneat.bake.poll()                         # one bake at a time
     state = _follow_bake()
     assert state.state == "DONE", state.message
     assert "baked 90 frames of 16 bones" in state.message and "push" in state.message
+    assert pending.sampler.method == "fcurves"                      # keyed Empty: no frame_set per frame
     a, b = Trajectory.load(str(here)), Trajectory.load(str(there))
     assert a.frame_count == b.frame_count == 90
     assert np.allclose(a.root_translation, b.root_translation, atol=1e-9)
     assert np.allclose(_poses(arm, scene), keys_here, atol=1e-5)
-    assert job.process.poll() is not None
+    assert pending.job.process.poll() is not None
+
+
+def test_a_bake_in_the_worker_of_another_rigs_controller_fails_naming_the_bones(tmp_path):
+    """Checked once the thread has read the controller: reported whole, nothing simulated or keyed."""
+    from ops_helpers import make_armature, skin_mesh
+
+    from blender_hierneat.ops import baking
+    from blender_hierneat.sim.rig.files import default_controller
+
+    arm = make_armature()
+    skin_mesh(arm)
+    _activate(arm)
+    pb = bpy.context.scene.hierneat.playback
+    pb.controller_path = default_controller()
+    assert bpy.ops.hierneat.bake(worker="WORKER") == {"FINISHED"}
+    state = _follow_bake(timeout=30)
+    assert state.state == "FAILED" and "has no bone(s)" in state.message and "another rig?" in state.message
+    assert baking._pending is None and (arm.animation_data is None or arm.animation_data.action is None)
 
 
 def test_cancel_a_bake_in_the_worker_keys_nothing_and_ends_it(controller):
+    """Cancelled while the worker simulates (6000 frames): the worker goes, nothing is keyed.
+    How fast it goes is benchmarks/bench_ui.py's figure, not this test's."""
     import time
 
     from blender_hierneat.ops import baking
@@ -215,14 +227,31 @@ def test_cancel_a_bake_in_the_worker_keys_nothing_and_ends_it(controller):
     _activate(arm)
     scene.hierneat.playback.controller_path = controller
     assert bpy.ops.hierneat.bake(worker="WORKER") == {"FINISHED"}
+    deadline = time.monotonic() + 60
+    while baking._pending.job is None and time.monotonic() < deadline:   # through load and sample
+        baking._tick()
+        time.sleep(0.02)
     job = baking._pending.job
-    time.sleep(0.5)
+    assert job is not None and job.process.poll() is None
     assert bpy.ops.hierneat.bake_cancel() == {"FINISHED"}
-    t = time.monotonic()
-    state = _follow_bake(timeout=10)
-    assert state.state == "CANCELLED" and time.monotonic() - t < 2.0
+    state = _follow_bake(timeout=30)
+    assert state.state == "CANCELLED" and state.message == "bake cancelled"
     assert job.process.poll() is not None
     assert arm.animation_data is None or arm.animation_data.action is None
+
+
+def test_cancel_while_the_controller_is_read_starts_no_worker(controller):
+    from blender_hierneat.ops import baking
+
+    arm, scene = _scene(frames=(1, 60))
+    _activate(arm)
+    scene.hierneat.playback.controller_path = controller
+    playback_mod._CONTROLLERS.clear()
+    assert bpy.ops.hierneat.bake(worker="WORKER") == {"FINISHED"}
+    pending = baking._pending
+    assert bpy.ops.hierneat.bake_cancel() == {"FINISHED"}
+    state = _follow_bake(timeout=30)
+    assert state.state == "CANCELLED" and pending.job is None and not baking.running()
 
 
 def test_a_failing_bake_worker_is_reported_whole(controller, tmp_path):
@@ -279,3 +308,87 @@ def test_placed_pushes_from_the_panel_reach_the_bake_and_its_report(tmp_path):
     with pytest.raises(RuntimeError, match="placed push 2 \\(frame 91\\) has no direction"):
         bpy.ops.hierneat.bake(worker="HERE")
     assert bpy.ops.hierneat.push_remove() == {"FINISHED"} and len(pb.scene_pushes) == 1
+
+
+def _keyed(obj, path, frames_values, interpolation=None):
+    for frame, value in frames_values:
+        setattr(obj, path, value)
+        obj.keyframe_insert(path, frame=frame)
+    if interpolation:
+        for fc in _fcurves(obj):
+            if fc.data_path == path:
+                for k in fc.keyframe_points:
+                    k.interpolation = interpolation
+
+
+def _frame_set_matrices(scene, obj, frames):
+    out = []
+    for f in frames:
+        scene.frame_set(int(f))
+        out.append(np.array(obj.matrix_world))
+    return np.array(out)
+
+
+def test_a_keyed_target_under_keyed_parents_is_read_from_its_fcurves_as_frame_set_would():
+    """Three rotation modes, delta transforms, parent inverse, scale, Bezier keys and an F-curve
+    modifier: the F-curve evaluation gives frame_set's world matrices without changing the frame."""
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 40
+    objs = []
+    for name in ("Root", "Mid", "Target"):
+        o = bpy.data.objects.new(name, None)
+        scene.collection.objects.link(o)
+        objs.append(o)
+    root, mid, target = objs
+    root.rotation_mode = "ZXY"
+    root.delta_location = (0.1, -0.2, 0.05)
+    root.delta_rotation_euler = (0.0, 0.2, 0.1)
+    _keyed(root, "location", [(1, (0.0, 0.0, 0.0)), (40, (1.0, 0.5, 0.2))])
+    _keyed(root, "rotation_euler", [(1, (0.0, 0.0, 0.0)), (25, (0.4, -0.3, 1.2))])
+    _keyed(root, "scale", [(1, (1.0, 1.0, 1.0)), (40, (1.5, 0.8, 1.2))], interpolation="LINEAR")
+    mid.location, mid.rotation_mode = (0.3, 0.0, 0.1), "QUATERNION"
+    mid.parent = root
+    bpy.context.view_layer.update()
+    mid.matrix_parent_inverse = root.matrix_world.inverted()
+    mid.delta_rotation_quaternion = (0.98, 0.0, 0.199, 0.0)
+    _keyed(mid, "rotation_quaternion", [(1, (1.0, 0.0, 0.0, 0.0)), (30, (0.7, 0.1, 0.7, 0.1))])
+    target.parent, target.rotation_mode = mid, "AXIS_ANGLE"
+    target.location = (0.0, 0.4, 0.0)
+    _keyed(target, "rotation_axis_angle", [(1, (0.0, 0.0, 0.0, 1.0)), (40, (2.0, 1.0, 1.0, 0.0))])
+    _keyed(target, "location", [(1, (0.0, 0.4, 0.0)), (40, (0.2, 0.6, -0.1))])
+    noise = next(fc for fc in _fcurves(target) if fc.data_path == "location" and fc.array_index == 0)
+    noise.modifiers.new("NOISE").strength = 0.3
+    frames = np.arange(1, 41)
+    scene.frame_set(7)
+    sampler = playback_mod.TargetSampler(scene, target, frames)
+    assert sampler.method == "fcurves" and sampler.done and scene.frame_current == 7
+    world = playback_mod.fcurve_world_matrices(target, frames)
+    expected = _frame_set_matrices(scene, target, frames)
+    assert np.abs(world - expected).max() < 1e-5
+    assert np.abs(sampler.positions - expected[:, :3, 3]).max() < 1e-5
+    assert np.ptp(expected[:, 0, 3]) > 0.2                            # it does move
+
+
+def test_a_constrained_target_is_sampled_with_frame_set_a_few_frames_a_step():
+    """Only frame_set knows where a constraint puts it: a step samples at least one frame within its
+    budget and the scene's frame is restored after each step."""
+    scene = bpy.context.scene
+    leader = bpy.data.objects.new("Leader", None)
+    follower = bpy.data.objects.new("Follower", None)
+    for o in (leader, follower):
+        scene.collection.objects.link(o)
+    _keyed(leader, "location", [(1, (0.0, 0.0, 1.0)), (30, (0.6, -0.3, 1.4))], interpolation="LINEAR")
+    c = follower.constraints.new("COPY_LOCATION")
+    c.target = leader
+    frames = np.arange(1, 31)
+    scene.frame_set(12)
+    sampler = playback_mod.TargetSampler(scene, follower, frames)
+    assert sampler.method == "frame_set" and not sampler.done
+    assert sampler.step(budget_s=0.0) is False and sampler.done_count == 1 and scene.frame_current == 12
+    steps = 1
+    while not sampler.step(budget_s=0.0):
+        steps += 1
+        assert scene.frame_current == 12
+    assert steps == len(frames) - 1
+    expected = _frame_set_matrices(scene, leader, frames)[:, :3, 3]
+    assert np.abs(sampler.positions - expected).max() < 1e-6

@@ -53,12 +53,9 @@ def _baked_humanoid():
 
 
 def _fcurves(obj):
-    action = obj.animation_data.action
-    if bpy.app.version >= (4, 4, 0):
-        from bpy_extras import anim_utils
+    from blender_hierneat.ops.bake import object_fcurves
 
-        return list(anim_utils.action_get_channelbag_for_slot(action, obj.animation_data.action_slot).fcurves)
-    return list(action.fcurves)
+    return object_fcurves(obj)
 
 
 def _check_reimport(spec, poses):

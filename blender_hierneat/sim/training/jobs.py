@@ -33,6 +33,7 @@ PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__
 WORKER_MODULE = os.path.basename(PACKAGE_DIR) + ".sim"
 POLL_SECONDS = 0.5
 CANCEL_GRACE_SECONDS = 40.0     # the worker checkpoints within one evaluation batch; then it is killed
+PLAY_CANCEL_GRACE_SECONDS = 5.0  # a bake or preview worker has nothing to save
 _WINDOWS = sys.platform == "win32"
 
 RUNNING, DONE, CANCELLED, FAILED = "RUNNING", "DONE", "CANCELLED", "FAILED"
@@ -115,11 +116,26 @@ def train_request(*, modules=None, baseline=None, population=None, generations=0
     return request
 
 
-@dataclass
-class JobStatus:
-    """What the panel shows. Times in seconds; ``progress`` 0..1 over all modules' generations."""
+@dataclass(kw_only=True)
+class WorkerStatus:
+    """A worker's state (RUNNING, DONE, CANCELLED, FAILED), ``progress`` 0..1, the message to show
+    and, once it exited, its exit code."""
 
     state: str = RUNNING
+    progress: float = 0.0
+    message: str = ""
+    exit_code: Optional[int] = None
+
+    @property
+    def finished(self) -> bool:
+        return self.state != RUNNING
+
+
+@dataclass(kw_only=True)
+class JobStatus(WorkerStatus):
+    """What the panel shows of a training job. Times in seconds; ``progress`` over all modules'
+    generations."""
+
     module: str = ""
     module_index: int = 0
     modules: list = field(default_factory=list)
@@ -127,48 +143,75 @@ class JobStatus:
     generations: int = 0            # that module's budget
     best: Optional[float] = None
     fitness_max: Optional[float] = None
-    progress: float = 0.0
     elapsed: float = 0.0
     remaining: Optional[float] = None
-    message: str = ""
     controller: Optional[str] = None   # the controller file, once written (done or cancelled)
-    exit_code: Optional[int] = None
     events: list = field(default_factory=list)   # the events read by the last poll
 
-    @property
-    def finished(self) -> bool:
-        return self.state != RUNNING
 
-
-@dataclass
-class Job:
-    """A started worker and its folder. Create with :func:`start_job`."""
+@dataclass(kw_only=True)
+class Worker:
+    """A worker process started on a folder: where it writes its events and log, how far they
+    were read (``offset``), when it was asked to stop, and its status. :class:`Job` (training)
+    and :class:`PlayJob` (bake, preview) are the two kinds."""
 
     folder: str
-    rig_path: str
-    controller_path: str
-    events_path: str
-    checkpoint_dir: str
-    log_path: str
-    command: list
     process: subprocess.Popen
-    stages: list                    # [(stage name, generations)]
+    command: list
+    events_path: str
+    log_path: str
     started: float = field(default_factory=time.monotonic)
     offset: int = 0
-    status: JobStatus = field(default_factory=JobStatus)
     cancel_time: Optional[float] = None
-    stage_seconds: dict = field(default_factory=dict)   # stage -> [seconds per generation]
-    folder_gone: bool = False       # the job folder was deleted while the worker ran
+    status: WorkerStatus = field(default_factory=WorkerStatus)
+    cancel_grace: float = CANCEL_GRACE_SECONDS    # killed this long after cancel_job if still there
 
     @property
     def pid(self) -> int:
         return self.process.pid
 
+    def read_new_events(self) -> tuple[Optional[int], list]:
+        """(exit code or None, the events written since the last read). The exit code is taken
+        first, so every event written before the exit is among them."""
+        rc = self.process.poll()
+        events: list = []
+        if os.path.exists(self.events_path):
+            events, self.offset = read_events(self.events_path, self.offset)
+        return rc, events
 
-_JOBS: list[Job] = []
+    def kill_if_late(self) -> None:
+        """Kill a worker that did not stop within ``cancel_grace`` s of :func:`cancel_job`."""
+        if self.cancel_time is not None and time.monotonic() - self.cancel_time > self.cancel_grace:
+            self.process.kill()
+
+    def exited(self, rc: int) -> None:
+        self.status.exit_code = rc
+        _close_stdin(self)
+
+    def exit_message(self, what: str, rc: int) -> str:
+        """The message of a worker that failed without saying why: its exit code and its log's
+        one-line error (or last lines)."""
+        tail = _log_tail(self.log_path)
+        return f"the {what} exited with code {rc}" + (f": {tail}" if tail else "")
 
 
-def running_jobs() -> list[Job]:
+@dataclass(kw_only=True)
+class Job(Worker):
+    """A training worker and its folder. Create with :func:`start_job`."""
+
+    rig_path: str
+    controller_path: str
+    checkpoint_dir: str
+    stages: list                    # [(stage name, generations)]
+    status: JobStatus = field(default_factory=JobStatus)
+    stage_seconds: dict = field(default_factory=dict)   # stage -> [seconds per generation]
+    folder_gone: bool = False       # the job folder was deleted while the worker ran
+
+
+_JOBS: list[Worker] = []
+
+
+def running_jobs() -> list[Worker]:
     return [j for j in _JOBS if j.process.poll() is None]
 
 
@@ -256,12 +299,7 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
         from ..util.jsonio import atomic_write_text
 
         atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": request.to_dict()}, indent=1))
-    kw: dict = {}
-    if _WINDOWS:
-        kw["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
-    with open(log_path, "ab") as log:
-        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, cwd=folder,
-                                env=worker_env(import_paths() if paths is None else paths), **kw)
+    proc = _spawn(cmd, folder, log_path, paths)
     job = Job(folder=folder, rig_path=os.path.join(folder, "rig.json"),
               controller_path=os.path.join(folder, "controller.json"),
               events_path=os.path.join(folder, "events.jsonl"), checkpoint_dir=os.path.join(folder, "ck"),
@@ -271,6 +309,17 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
     job.status.generations = job.stages[0][1]
     _JOBS.append(job)
     return job
+
+
+def _spawn(cmd: list, folder: str, log_path: str, paths: Optional[Sequence[str]]) -> subprocess.Popen:
+    """Start a worker in ``folder``: stdin a pipe we hold open (closed when we die), output
+    appended to ``log_path``, PYTHONPATH from :func:`import_paths` (or ``paths``)."""
+    kw: dict = {}
+    if _WINDOWS:
+        kw["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
+    with open(log_path, "ab") as log:
+        return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, cwd=folder,
+                                env=worker_env(import_paths() if paths is None else paths), **kw)
 
 
 def can_resume(folder: str) -> bool:
@@ -391,10 +440,7 @@ def poll_job(job: Job) -> JobStatus:
     if st.finished:
         st.events = []
         return st
-    rc = job.process.poll()          # first: every event written before the exit is read below
-    events: list = []
-    if os.path.exists(job.events_path):
-        events, job.offset = read_events(job.events_path, job.offset)
+    rc, events = job.read_new_events()
     for ev in events:
         _apply_event(job, ev)
     st.events = events
@@ -402,11 +448,10 @@ def poll_job(job: Job) -> JobStatus:
     if not os.path.isdir(job.folder) and not job.folder_gone:
         job.folder_gone = True       # deleted under the worker: stop it (it cannot write anything any more)
         cancel_job(job)
-    if rc is None and job.cancel_time is not None and time.monotonic() - job.cancel_time > CANCEL_GRACE_SECONDS:
-        job.process.kill()           # it did not stop in time
-    if rc is not None:
-        st.exit_code = rc
-        _close_stdin(job)
+    if rc is None:
+        job.kill_if_late()
+    else:
+        job.exited(rc)
         kinds = {e.get("type") for e in events}
         if job.folder_gone:
             st.message = f"the job folder {job.folder} was deleted while training: the worker stopped"
@@ -424,8 +469,7 @@ def poll_job(job: Job) -> JobStatus:
         else:
             st.state = FAILED
         if st.state == FAILED and not st.message:
-            tail = _log_tail(job.log_path)
-            st.message = f"the training worker exited with code {rc}" + (f": {tail}" if tail else "")
+            st.message = job.exit_message("training worker", rc)
         elif st.state == FAILED and rc not in (0, None):
             st.message = f"{st.message} (worker exit code {rc})"
         if st.state == FAILED:
@@ -435,37 +479,19 @@ def poll_job(job: Job) -> JobStatus:
 
 
 # ------------------------------------------------------------------ bake jobs (a controller played in a worker)
-@dataclass
-class PlayStatus:
-    state: str = RUNNING
-    progress: float = 0.0
-    message: str = ""
+@dataclass(kw_only=True)
+class PlayStatus(WorkerStatus):
     summary: dict = field(default_factory=dict)     # the worker's "done" event
-    exit_code: Optional[int] = None
-
-    @property
-    def finished(self) -> bool:
-        return self.state != RUNNING
 
 
-@dataclass
-class PlayJob:
-    """A bake's worker: it writes ``trajectory.json`` and events (progress, done) into ``folder``."""
+@dataclass(kw_only=True)
+class PlayJob(Worker):
+    """A bake's (or live preview's) worker: it writes ``trajectory.json`` and events (progress, done)
+    into ``folder``."""
 
-    folder: str
-    process: subprocess.Popen
-    events_path: str
     trajectory_path: str
-    log_path: str
-    command: list
-    started: float = field(default_factory=time.monotonic)
-    offset: int = 0
     status: PlayStatus = field(default_factory=PlayStatus)
-    cancel_time: Optional[float] = None
-
-    @property
-    def pid(self) -> int:
-        return self.process.pid
+    cancel_grace: float = PLAY_CANCEL_GRACE_SECONDS
 
 
 def play_command(interpreter: str, folder: str, controller: str, request) -> list[str]:
@@ -526,12 +552,7 @@ def start_preview_job(folder: str, job_folder: str, interpreter: str, seconds: f
 
 def _start_play_worker(folder: str, cmd: list, paths: Optional[Sequence[str]]) -> PlayJob:
     log_path = os.path.join(folder, "worker.log")
-    kw: dict = {}
-    if _WINDOWS:
-        kw["creationflags"] = getattr(subprocess, "CREATE_NO_WINDOW", 0)
-    with open(log_path, "ab") as log:
-        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT, cwd=folder,
-                                env=worker_env(import_paths() if paths is None else paths), **kw)
+    proc = _spawn(cmd, folder, log_path, paths)
     job = PlayJob(folder=folder, process=proc, events_path=os.path.join(folder, "events.jsonl"),
                   trajectory_path=os.path.join(folder, "trajectory.json"), log_path=log_path, command=cmd)
     _JOBS.append(job)
@@ -544,10 +565,7 @@ def poll_play_job(job: PlayJob) -> PlayStatus:
     st = job.status
     if st.finished:
         return st
-    rc = job.process.poll()
-    events: list = []
-    if os.path.exists(job.events_path):
-        events, job.offset = read_events(job.events_path, job.offset)
+    rc, events = job.read_new_events()
     for ev in events:
         if ev.get("type") == "progress" and ev.get("steps"):
             st.progress = min(1.0, float(ev.get("step", 0)) / float(ev["steps"]))
@@ -556,11 +574,9 @@ def poll_play_job(job: PlayJob) -> PlayStatus:
         elif ev.get("type") == "error":
             st.message = str(ev.get("message") or "the bake worker failed")
     if rc is None:
-        if job.cancel_time is not None and time.monotonic() - job.cancel_time > 5.0:
-            job.process.kill()
+        job.kill_if_late()
         return st
-    st.exit_code = rc
-    _close_stdin(job)
+    job.exited(rc)
     if job.cancel_time is not None and not st.summary:
         st.state, st.message = CANCELLED, "bake cancelled"
     elif rc == 0 and st.summary and os.path.isfile(job.trajectory_path):
@@ -568,13 +584,12 @@ def poll_play_job(job: PlayJob) -> PlayStatus:
     else:
         st.state = FAILED
         if not st.message:
-            tail = _log_tail(job.log_path)
-            st.message = f"the bake worker exited with code {rc}" + (f": {tail}" if tail else "")
+            st.message = job.exit_message("bake worker", rc)
     return st
 
 
 # ------------------------------------------------------------------ stopping
-def _close_stdin(job: Job) -> None:
+def _close_stdin(job: Worker) -> None:
     try:
         if job.process.stdin is not None and not job.process.stdin.closed:
             job.process.stdin.close()
@@ -582,12 +597,13 @@ def _close_stdin(job: Job) -> None:
         pass
 
 
-def cancel_job(job: Job) -> None:
-    """Ask the worker to stop: it checkpoints, writes the best controller so far and exits (130).
+def cancel_job(job: Worker) -> None:
+    """Ask the worker to stop: a training worker checkpoints, writes the best controller so far
+    and exits (130); a bake worker exits without a trajectory.
 
     POSIX: SIGTERM. Windows (no SIGTERM handler there): closing its stdin, which
-    the worker watches. Either way :func:`poll_job` kills it if it has not gone
-    after CANCEL_GRACE_SECONDS. Does not wait."""
+    the worker watches. Either way the next poll kills it if it has not gone
+    ``job.cancel_grace`` s later. Does not wait."""
     if job.process.poll() is not None:
         return
     if job.cancel_time is None:

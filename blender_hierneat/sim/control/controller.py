@@ -22,7 +22,7 @@ from ..neat.genome import ControllerError, NeatSettings, make_neat_config
 from ..neat.network import compile_networks
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigError, RigSpec
-from ..util.jsonio import atomic_write_text, load_json_file, strict_json_loads
+from ..util.jsonio import atomic_write_text, is_int, load_json_file, strict_json_loads
 from ..physics.tasks import TASKS, TaskSettings
 
 CONTROLLER_FORMAT = "hierneat-controller/1"
@@ -141,7 +141,7 @@ class Controller:
             raise ControllerError("controller layout does not match this version's layout for its rig "
                                   "(inputs/outputs differ in names or order)")
         seed = d["seed"]
-        if isinstance(seed, bool) or not isinstance(seed, int):
+        if not is_int(seed):
             raise ControllerError(f"controller seed must be an integer, got {seed!r}")
         mods_raw = d["modules"]
         if not isinstance(mods_raw, list):

@@ -31,7 +31,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from ..rig.spec import RigSpec
-from ..util.jsonio import HierneatError, JsonFile, atomic_write_text
+from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, is_finite, is_int
 from ..util.geometry import forward_kinematics, quat_conj_rows, quat_mul_rows
 
 TRAJECTORY_FORMAT = "hierneat-trajectory/1"
@@ -140,7 +140,7 @@ def _parse_event(e: Any, index: int, frames: int) -> dict:
     if not isinstance(e, dict):
         raise TrajectoryError(f"events[{index}] must be an object")
     frame = e.get("frame")
-    if isinstance(frame, bool) or not isinstance(frame, int):
+    if not is_int(frame):
         raise TrajectoryError(f"events[{index}] frame must be an integer, got {frame!r}")
     if not 0 <= frame < max(frames, 1):
         raise TrajectoryError(f"events[{index}] frame {frame} is outside 0..{frames - 1}")
@@ -166,10 +166,10 @@ def _parse(data: Any) -> Trajectory:
         if key not in data:
             raise TrajectoryError(f"trajectory is missing {key!r}")
     fps = data["fps"]
-    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+    if not is_finite(fps) or fps <= 0:
         raise TrajectoryError(f"fps must be a positive number, got {fps!r}")
     frames = data["frame_count"]
-    if isinstance(frames, bool) or not isinstance(frames, int) or frames < 0:
+    if not is_int(frames) or frames < 0:
         raise TrajectoryError(f"frame_count must be a non-negative integer, got {frames!r}")
 
     bodies_raw = data["bodies"]

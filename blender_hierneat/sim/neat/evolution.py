@@ -43,7 +43,7 @@ def validate_seed(seed) -> int:
 
     (neat/random accept None and silently run unseeded; we refuse.)
     """
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 63:
+    if not is_int(seed) or not 0 <= seed < 2 ** 63:
         raise ValueError(f"seed must be an int in [0, 2**63), got {seed!r}")
     return seed
 

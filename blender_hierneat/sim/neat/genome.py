@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import gc
-import math
 import warnings
 from dataclasses import dataclass
 from itertools import count
@@ -33,7 +32,7 @@ from neat.activations import ActivationFunctionSet
 from neat.genes import DefaultConnectionGene, DefaultNodeGene
 from neat.genome import DefaultGenome, DefaultGenomeConfig
 
-from ..util.jsonio import HierneatError
+from ..util.jsonio import HierneatError, is_finite, is_int
 
 __all__ = [
     "ControllerError", "NeatSettings", "HierNeatConfig", "make_neat_config",
@@ -130,10 +129,9 @@ class NeatSettings:
 
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.type in ("float",) and (isinstance(v, bool) or not isinstance(v, (int, float))
-                                         or not math.isfinite(v)):
+            if f.type in ("float",) and not is_finite(v):
                 bad(f.name, "must be a finite number")
-            if f.type in ("int",) and (isinstance(v, bool) or not isinstance(v, int)):
+            if f.type in ("int",) and not is_int(v):
                 bad(f.name, "must be an int")
             if f.type in ("bool",) and not isinstance(v, bool):
                 bad(f.name, "must be a bool")
@@ -302,7 +300,7 @@ def make_neat_config(n_inputs: int, n_outputs: int, settings: NeatSettings | Non
     settings = NeatSettings() if settings is None else settings
     settings.validate()
     for name, v in (("n_inputs", n_inputs), ("n_outputs", n_outputs)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        if not is_int(v) or v < 1:
             raise ValueError(f"make_neat_config: {name} must be an int >= 1 (got {v!r})")
     return HierNeatConfig(genome_type or HierGenome, reproduction_type or HierReproduction,
                           neat.DefaultSpeciesSet, HierStagnation,

@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Optional, Sequence
 
+from ..util.jsonio import is_int
 from .events import read_events
 from .interpreter import check_interpreter, default_interpreter, interpreter_version  # noqa: F401 - API
 
@@ -106,7 +107,7 @@ def train_request(*, modules=None, baseline=None, population=None, generations=0
             raise ValueError(f"modules must be a list of names, got {modules!r}")
         modules = list(modules)
     for name, v in (("generations", generations), ("workers", workers)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        if not is_int(v) or v < 0:
             raise ValueError(f"{name} must be a whole number >= 0, got {v!r}")
     if not isinstance(settings_path, str):
         raise ValueError(f"settings_path must be a file name, got {settings_path!r}")

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import typing
 from dataclasses import asdict, dataclass, field
 from typing import Any, Optional
@@ -26,7 +25,7 @@ from typing import Any, Optional
 from ..control.playback import DEFAULT_TARGETS
 from ..neat.genome import NeatSettings
 from ..physics.tasks import OBJECTIVES, TASKS, PushSettings, ReachSettings, TaskSettings, default_task
-from ..util.jsonio import HierneatError
+from ..util.jsonio import HierneatError, finite, is_int
 
 MAX_SEED = 2 ** 31 - 1
 MIN_POPULATION = 4
@@ -85,7 +84,7 @@ class TrainSettings:
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad setting (including each stage's task and NEAT settings)."""
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not (0 <= self.seed <= MAX_SEED):
+        if not is_int(self.seed) or not (0 <= self.seed <= MAX_SEED):
             raise ValueError(f"seed must be an integer in 0..{MAX_SEED}, got {self.seed!r}")
         if not self.modules:
             raise ValueError("no modules to train")
@@ -94,28 +93,24 @@ class TrainSettings:
                 raise ValueError(f"unknown module {m!r}; modules are {', '.join(TASKS)}")
         if len(set(self.modules)) != len(self.modules):
             raise ValueError("a module is listed twice")
-        if isinstance(self.population, bool) or not (isinstance(self.population, int)
-                                                     and self.population >= MIN_POPULATION):
+        if not (is_int(self.population) and self.population >= MIN_POPULATION):
             raise ValueError(f"population must be an integer >= {MIN_POPULATION}, got {self.population!r}")
         for m in self.modules:
             g = self.generations.get(m)
-            if isinstance(g, bool) or not (isinstance(g, int) and g >= 1):
+            if not (is_int(g) and g >= 1):
                 raise ValueError(f"generations for {m} must be an integer >= 1, got {g!r}")
         for name in ("episodes", "final_episodes", "final_candidates", "check_every", "validation_trials"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            if not is_int(v) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        m = self.target_margin_se
-        if isinstance(m, bool) or not isinstance(m, (int, float)) or not math.isfinite(m) or m < 0:
-            raise ValueError(f"target_margin_se must be a number >= 0, got {m!r}")
+        finite(self.target_margin_se, "target_margin_se", ValueError, nonneg=True)
         if not isinstance(self.stop_at_targets, bool):
             raise ValueError(f"stop_at_targets must be true or false, got {self.stop_at_targets!r}")
         unknown = sorted(set(self.targets) - set(DEFAULT_TARGETS))
         if unknown:
             raise ValueError(f"unknown target(s): {', '.join(unknown)}; targets are {', '.join(DEFAULT_TARGETS)}")
         for k, v in self.targets.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"target {k} must be a number >= 0, got {v!r}")
+            finite(v, f"target {k}", ValueError, nonneg=True)
         for stage, _ in self.stages():
             self.stage_task(stage)
             self.neat_settings(stage)
@@ -197,18 +192,14 @@ def _unknown(path: str, key: Any, known, what: str = "keys"):
 
 class _Int(_Kind):
     def check(self, v, path):
-        if isinstance(v, bool) or not isinstance(v, int):
+        if not is_int(v):
             _fail(path, f"must be a whole number, got {v!r}")
         return v
 
 
 class _Float(_Kind):
     def check(self, v, path):
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            _fail(path, f"must be a number, got {v!r}")
-        if not math.isfinite(v):
-            _fail(path, f"must be a finite number, got {v!r} (NaN and Infinity are not allowed)")
-        return float(v)
+        return finite(v, f"{path}:" if path else "the value", SettingsError)   # "<path>: must be ..."
 
 
 class _Bool(_Kind):

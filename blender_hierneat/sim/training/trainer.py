@@ -37,7 +37,7 @@ from ..neat.evolution import Evolution
 from ..neat.genome import ControllerError, make_neat_config
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigSpec
-from ..util.jsonio import atomic_write_text, load_json_file, strict_json_loads
+from ..util.jsonio import atomic_write_text, is_int, load_json_file, strict_json_loads
 from ..physics.tasks import TaskSettings, fitness_max, make_schedule, match_dofs
 from .settings import MAX_SEED, MODULE_NEAT, TRAINING_NEAT, SettingsError, TrainSettings  # noqa: F401 (API)
 from .settings import settings_differences
@@ -381,7 +381,7 @@ class Trainer:
             self.frozen.append(Module(name=m["name"], task=task, genome=genome_from_dict(m["genome"], config),
                                       inputs=m["inputs"], neat=neat_settings, history=m.get("history", [])))
         stage_index = d["stage_index"]
-        if isinstance(stage_index, bool) or not isinstance(stage_index, int) or \
+        if not is_int(stage_index) or \
                 not 0 <= stage_index <= len(settings.stages()) or len(self.frozen) != stage_index:
             raise ValueError(f"stage_index {stage_index!r} does not fit its {len(self.frozen)} frozen module(s)")
         self.stage_index = stage_index

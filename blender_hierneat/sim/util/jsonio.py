@@ -26,6 +26,11 @@ def is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
+def is_finite(value: Any) -> bool:
+    """True for an int or float that is finite and not a bool."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def finite(value: Any, what: str, error: type = HierneatError, *, positive: bool = False,
            nonneg: bool = False, allow_none: bool = False) -> Optional[float]:
     """``value`` as a finite float, or ``error`` naming ``what`` (and None if ``allow_none``)."""

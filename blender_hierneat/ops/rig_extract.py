@@ -125,12 +125,7 @@ def armature_data(context: bpy.types.Context, arm_obj: bpy.types.Object,
             if part is not None:
                 meshes.append(part)
 
-    meta = None
-    if RIG_META_KEY in arm_obj.keys():
-        try:
-            meta = RigMeta.from_json(str(arm_obj[RIG_META_KEY]))
-        except RigError as exc:
-            warnings.append(f"armature {arm_obj.name!r}: {exc}; ignored")
+    meta = _stored_meta(RigMeta, arm_obj, RIG_META_KEY, f"armature {arm_obj.name!r}", warnings)
     scale = float(np.cbrt(abs(np.linalg.det(mw[:3, :3]))))
     return ArmatureData(name=arm_obj.name, bones=raw, meshes=meshes, meta=meta, world_scale=scale), warnings
 
@@ -157,19 +152,26 @@ def _raw_bones(arm_obj: bpy.types.Object, mw: np.ndarray, bones_in_order: list[b
         limits = {a: (float(getattr(pb, f"ik_min_{a}")), float(getattr(pb, f"ik_max_{a}")))
                   for a in "xyz" if getattr(pb, f"use_ik_limit_{a}")}
         locked = tuple(a for a in "xyz" if getattr(pb, f"lock_ik_{a}"))
-        meta = None
-        if BONE_META_KEY in pb.keys():
-            try:
-                meta = BoneMeta.from_json(str(pb[BONE_META_KEY]))
-            except RigError as exc:
-                warnings.append(f"bone {b.name!r}: {exc}; ignored")
         raw.append(RawBone(name=b.name, parent=b.parent.name if b.parent else None, head=head, rot=rot,
                            length=float(np.linalg.norm(tail - head)), deform=b.use_deform,
-                           ik_limits=limits, ik_locked=locked, meta=meta))
+                           ik_limits=limits, ik_locked=locked,
+                           meta=_stored_meta(BoneMeta, pb, BONE_META_KEY, f"bone {b.name!r}", warnings)))
     if nonuniform:
         warnings.append(f"armature {arm_obj.name!r} is scaled non-uniformly (or its bones are sheared); "
                         f"bone frames were made orthonormal, keeping each bone's direction and roll")
     return raw
+
+
+def _stored_meta(cls, holder, key: str, what: str, warnings: list[str]):
+    """``cls.from_json`` of the JSON that Add Humanoid stored on ``holder[key]`` (a pose bone or
+    the armature object); None when there is none, or (with a warning naming ``what``) a bad one."""
+    if key not in holder.keys():
+        return None
+    try:
+        return cls.from_json(str(holder[key]))
+    except RigError as exc:
+        warnings.append(f"{what}: {exc}; ignored")
+        return None
 
 
 def _mesh_part(obj: bpy.types.Object, arm_obj: bpy.types.Object, depsgraph, index: dict[str, int],

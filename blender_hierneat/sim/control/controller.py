@@ -22,7 +22,7 @@ from ..neat.genome import ControllerError, NeatSettings, make_neat_config
 from ..neat.network import compile_networks
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigError, RigSpec
-from ..util.jsonio import atomic_write_text, is_int, load_json_file, strict_json_loads
+from ..util.jsonio import atomic_write_text, check_format, is_int, load_json_file, strict_json_loads
 from ..physics.tasks import TASKS, TaskSettings
 
 CONTROLLER_FORMAT = "hierneat-controller/1"
@@ -118,11 +118,7 @@ class Controller:
 
     @classmethod
     def from_dict(cls, d) -> "Controller":
-        if not isinstance(d, dict):
-            raise ControllerError("controller must be a JSON object")
-        if d.get("format") != CONTROLLER_FORMAT:
-            raise ControllerError(f"unsupported controller format {d.get('format')!r}; "
-                                  f"this version reads {CONTROLLER_FORMAT!r}")
+        check_format(d, CONTROLLER_FORMAT, "controller", ControllerError)
         for key in ("layout", "sim", "rig", "modules", "seed"):
             if key not in d:
                 raise ControllerError(f"controller is missing {key!r}")

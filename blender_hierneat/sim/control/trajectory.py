@@ -31,7 +31,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from ..rig.spec import RigSpec
-from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, is_finite, is_int
+from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, check_format, is_finite, is_int
 from ..util.geometry import forward_kinematics, quat_conj_rows, quat_mul_rows
 
 TRAJECTORY_FORMAT = "hierneat-trajectory/1"
@@ -153,11 +153,7 @@ def _parse_event(e: Any, index: int, frames: int) -> dict:
 
 
 def _parse(data: Any) -> Trajectory:
-    if not isinstance(data, dict):
-        raise TrajectoryError("trajectory must be a JSON object")
-    fmt = data.get("format")
-    if fmt != TRAJECTORY_FORMAT:
-        raise TrajectoryError(f"unsupported trajectory format {fmt!r}; this version reads {TRAJECTORY_FORMAT!r}")
+    check_format(data, TRAJECTORY_FORMAT, "trajectory", TrajectoryError)
     allowed = {"format", "fps", "frame_count", "bodies", "root", "root_translation", "rotations", "events"}
     extra = sorted(set(data) - allowed)
     if extra:

@@ -20,7 +20,7 @@ from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
 
-from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, finite, rounded
+from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, check_format, finite, rounded
 
 RIG_FORMAT = "hierneat-rig/1"
 MAX_RIG_BYTES = 64 * 1024 * 1024
@@ -353,11 +353,7 @@ def _parse_body(b: Any, index: int) -> Body:
 
 
 def _parse_rig(data: Any) -> RigSpec:
-    if not isinstance(data, dict):
-        raise RigError("rig must be a JSON object")
-    fmt = data.get("format")
-    if fmt != RIG_FORMAT:
-        raise RigError(f"unsupported rig format {fmt!r}; this version reads {RIG_FORMAT!r}")
+    check_format(data, RIG_FORMAT, "rig", RigError)
     _unknown_keys(data, ["format", *RigSpec.__dataclass_fields__], "rig", None)
     bodies_raw = data.get("bodies")
     if not isinstance(bodies_raw, list) or not bodies_raw:

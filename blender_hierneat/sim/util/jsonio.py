@@ -108,6 +108,16 @@ def atomic_write_text(path: str, text: str) -> None:
             os.unlink(tmp)
 
 
+def check_format(data: Any, fmt: str, what: str, error: type = HierneatError) -> dict:
+    """``data`` if it is a JSON object whose ``format`` is ``fmt``; else ``error``: "<what> must be a
+    JSON object" or "unsupported <what> format 'x'; this version reads 'fmt'"."""
+    if not isinstance(data, dict):
+        raise error(f"{what} must be a JSON object")
+    if data.get("format") != fmt:
+        raise error(f"unsupported {what} format {data.get('format')!r}; this version reads {fmt!r}")
+    return data
+
+
 class JsonFile:
     """``from_dict`` / ``from_json`` / ``load`` / ``validate`` of a file type in one place.
 

@@ -2,7 +2,7 @@
 the CLI): a worker killed mid-generation and resumed, a full disk while writing a checkpoint, the job
 events or the controller, the job folder deleted while training, cancel during the first generation,
 a corrupted checkpoint on resume. (Blender killed: tests/ops/test_ops_train.py::test_no_worker_outlives_blender,
-the worker gone within 5 s.)"""
+the worker stops itself through the cancel path.)"""
 
 import errno
 import json

@@ -156,7 +156,7 @@ def _loaded(p: _Pending, state) -> None:
         p.at, frames = playback.target_frames(frame_start, fps, steps, ctl.sim.control_hz)
         p.sampler = playback.TargetSampler(scene, target, frames)
     p.phase = "sample"
-    state.message = "sampling the reach target"
+    state.message = "sampling target"
 
 
 def _sampled(p: _Pending, state) -> None:
@@ -209,7 +209,7 @@ def _advance(p: _Pending, state) -> Optional[tuple]:
         if p.sampler is not None and not p.sampler.done:
             p.sampler.step(SAMPLE_BUDGET_S)
             if not p.sampler.done:
-                state.message = f"sampling the reach target: {int(100 * p.sampler.progress)}%"
+                state.message = f"sampling target: {int(100 * p.sampler.progress)}%"
                 return None
         _sampled(p, state)
         return None
@@ -311,6 +311,8 @@ def draw_bake(layout: bpy.types.UILayout, context: bpy.types.Context) -> bool:
             col.progress(factor=state.progress, type="BAR", text=f"Baking {int(round(state.progress * 100))}%")
         else:
             col.prop(state, "progress", text="Baking", slider=True)
+        if state.message:
+            deps.draw_wrapped(col, context, state.message, icon="BLANK1", limit=3)    # which phase it is in
         col.operator("hierneat.bake_cancel", icon="CANCEL")
         return True
     icon = {"DONE": "CHECKMARK", "CANCELLED": "CANCEL", "FAILED": "ERROR"}.get(state.state, "INFO")

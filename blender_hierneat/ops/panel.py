@@ -141,15 +141,18 @@ def draw_job(box: bpy.types.UILayout, context: bpy.types.Context, job) -> None:
         col.label(text=f"About {format_seconds(job.remaining)} left" if job.remaining >= 0 else "Estimating time left",
                   icon="BLANK1")
     history = module_history()
-    if running and job.module in history:
-        col.label(text=sparkline([b for _, b, _ in history[job.module]], wrap_width(context) - 4), icon="GRAPH")
+    line = sparkline([b for _, b, _ in history[job.module]], wrap_width(context) - 4) \
+        if running and job.module in history else ""
+    if len(line) >= 2:                                 # one bar is no curve
+        col.label(text=line, icon="GRAPH")
     done = _finished_modules(job)
     if done:
         sub = box.column(align=True)
         for name, gens, best in done:
             sub.label(text=f"{name}: {gens} gen, {_number(best)}", icon="CHECKMARK")
-            sub.label(text=sparkline([b for _, b, _ in history.get(name, [])], wrap_width(context) - 4),
-                      icon="BLANK1")
+            line = sparkline([b for _, b, _ in history.get(name, [])], wrap_width(context) - 4)
+            if len(line) >= 2:
+                sub.label(text=line, icon="BLANK1")
     icon = {"DONE": "CHECKMARK", "CANCELLED": "CANCEL", "FAILED": "ERROR"}.get(job.state, "INFO")
     if job.message:
         draw_wrapped(box, context, job.message, icon=icon)

@@ -224,7 +224,9 @@ def _tick() -> Optional[float]:
         _last_redraw = now
         redraw_sidebars()
     jobs.forget_finished()
-    return jobs.POLL_SECONDS if _active is not None and not _active.status.finished else None
+    if _active is not None and (not _active.status.finished or preview.busy()):   # the last preview too
+        return jobs.POLL_SECONDS
+    return None
 
 
 def _start_timer() -> None:

@@ -392,26 +392,64 @@ def cmd_play(args) -> int:
             events.close()
 
 
-def cmd_preview(args) -> int:
-    """The best controller of a running job's checkpoint, played on the current module's task."""
+def _preview_once(spec, checkpoint: str, seconds: float, fps: float, seed: int, out: str) -> dict:
+    """Play the best controller of ``checkpoint`` (the current module's best genome on its own task)
+    for ``seconds``; write the trajectory to ``out``; return the summary."""
     from .control.playback import PlaybackRequest, describe, play
-    from .training.events import EventLog
-    from .training.trainer import Trainer, on_stdin_closed
+    from .training.trainer import Trainer
 
-    if args.watch_stdin:
-        on_stdin_closed(lambda: None)
-    spec = _load_rig(args.rig)
-    trainer = Trainer.resume(spec, args.checkpoint, workers=1)
+    trainer = Trainer.resume(spec, checkpoint, workers=1)
     ctl = trainer.controller(partial=True)
     if not ctl.modules:
-        raise ValueError(f"{args.checkpoint}: no generation has finished yet, nothing to preview")
+        raise ValueError(f"{checkpoint}: no generation has finished yet, nothing to preview")
     task = ctl.modules[-1].task.name
-    request = PlaybackRequest(pushes=task == "standing", reach=task == "reaching", seed=args.seed,
-                              seconds=args.seconds, fps=args.fps)
+    request = PlaybackRequest(pushes=task == "standing", reach=task == "reaching", seed=seed,
+                              seconds=seconds, fps=fps)
     traj, res = play(ctl, request)
-    traj.save(args.out)
-    summary = {"module": ctl.modules[-1].name, "generations": len(ctl.modules[-1].history),
-               "description": describe(ctl, traj, res), "frames": traj.frame_count}
+    traj.save(out)
+    return {"module": ctl.modules[-1].name, "generations": len(ctl.modules[-1].history),
+            "description": describe(ctl, traj, res), "frames": traj.frame_count}
+
+
+def _serve_previews(args) -> int:
+    """``preview --serve``: one JSON request a line on stdin (``{"id", "seconds", "fps", "seed"}``),
+    each answered by a ``done`` or ``error`` event with that ``request`` id; stdin closed: exit 0."""
+    from .training.events import EventLog
+
+    spec = _load_rig(args.rig)
+    events = EventLog(args.events, progress=False) if args.events else None
+    try:
+        for line in sys.stdin:
+            if not line.strip():
+                continue
+            rid = None
+            try:
+                req = json.loads(line)
+                rid = req["id"]
+                summary = _preview_once(spec, args.checkpoint, _positive_float(str(req.get("seconds", args.seconds))),
+                                        _positive_float(str(req.get("fps", args.fps))), int(req.get("seed", 0)),
+                                        args.out)
+                if events is not None:
+                    events.emit("done", request=rid, **summary)
+            except Exception as exc:          # answer it and wait for the next one
+                if events is not None:
+                    events.emit("error", request=rid, message=f"{type(exc).__name__}: {exc}")
+    finally:
+        if events is not None:
+            events.close()
+    return 0
+
+
+def cmd_preview(args) -> int:
+    """The best controller of a running job's checkpoint, played on the current module's task."""
+    from .training.events import EventLog
+    from .training.trainer import on_stdin_closed
+
+    if args.serve:
+        return _serve_previews(args)
+    if args.watch_stdin:
+        on_stdin_closed(lambda: None)
+    summary = _preview_once(_load_rig(args.rig), args.checkpoint, args.seconds, args.fps, args.seed, args.out)
     if args.events:
         events = EventLog(args.events, progress=False)
         events.emit("done", **summary)
@@ -545,6 +583,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="Trajectory JSON")
     p.add_argument("--events", help="append the outcome here (JSON lines)")
     p.add_argument("--watch-stdin", action="store_true", help="stop when stdin closes (parent died)")
+    p.add_argument("--serve", action="store_true",
+                   help="stay up: one JSON request a line on stdin ({\"id\", \"seconds\", \"fps\", \"seed\"}), "
+                        "each answered by an event with its id; exit when stdin closes")
     p.set_defaults(func=cmd_preview)
 
     p = sub.add_parser("plot", help="fitness vs generation and wall time from event files (PNG)")

@@ -172,3 +172,21 @@ def test_sparkline_is_the_fitness_curve_in_one_label():
     assert panel.sparkline([5.0] * 3, 10) == "▅▅▅" and panel.sparkline([], 10) == ""
     assert panel.sparkline(list(range(100)), 20) == panel.sparkline(list(range(80, 100)), 20)   # the last 20
     assert len(panel.sparkline(list(range(100)), 27)) <= 27
+
+
+def test_a_running_bake_shows_its_bar_its_phase_and_cancel_then_its_outcome_whole():
+    from blender_hierneat.ops import baking
+
+    state = bpy.context.window_manager.hierneat_bake
+    state.state, state.progress, state.message = "RUNNING", 0.4, "sampling target: 40%"
+    log = []
+    assert baking.draw_bake(RecordingLayout(log), bpy.context) is True
+    assert ("label", "sampling target: 40%") in log and ("operator", "hierneat.bake_cancel") in log
+    assert ("progress", "Baking 40%") in log or ("prop", "progress") in log
+    state.state = "FAILED"
+    state.message = ("bake failed: armature 'Armature' has no bone(s) pelvis, thigh_l that the controller "
+                     "(trained on rig 'humanoid16') drives (2 of its 16 bones are missing: another rig?)")
+    log = []
+    assert baking.draw_bake(RecordingLayout(log), bpy.context) is False
+    text = " ".join(x[1] for x in log if x[0] == "label")
+    assert text == state.message                                  # wrapped into labels, none cut

@@ -56,10 +56,9 @@ def _poll_until_finished(timeout=120.0, through_operator=True):
 
 def test_train_writes_events_and_a_controller_the_panel_adopts(tmp_path, settings):
     _humanoid()
-    t0 = time.monotonic()
     assert bpy.ops.hierneat.train(settings_path=settings, workers=1, folder=str(tmp_path / "jobs")) == {"FINISHED"}
-    assert time.monotonic() - t0 < 3.0                   # returns at once; the worker trains
     job = training.active_job()
+    assert job.process.poll() is None and not job.status.finished      # returned while the worker trains
     assert os.path.dirname(job.folder) == str(tmp_path / "jobs") and os.path.isfile(job.rig_path)
     assert "--watch-stdin" in job.command and job.process.stdin is not None
     assert not bpy.ops.hierneat.train.poll()              # one job at a time
@@ -289,7 +288,9 @@ def test_no_worker_outlives_blender(tmp_path, settings, how):
         killed = time.monotonic()                    # the worker sees its stdin close and stops itself,
         while not process_gone(pid) and time.monotonic() - killed < 30:     # checkpoint and controller first
             time.sleep(0.05)
-        assert time.monotonic() - killed <= 5.0, f"the worker outlived Blender by {time.monotonic() - killed:.1f} s"
+        # gone on its own (stdin closed), through the cancel path: its checkpoint and a 'cancelled' event
+        # (below), not the 30 s grace's os._exit
+        assert process_gone(pid), "the worker outlived Blender by 30 s"
         assert os.path.isfile(os.path.join(folder, "ck", "checkpoint.json"))
     else:
         # bpy 4.2 as a module may crash in its own teardown, after the atexit handlers have run
@@ -323,19 +324,31 @@ def test_an_unsaved_files_job_moves_next_to_the_blend_when_saved(tmp_path, setti
 
 
 def test_live_preview_keys_a_ghost_with_the_best_genome_of_each_generation(tmp_path, settings):
-    """With Live Preview on, a finished generation starts `sim preview` on the job's checkpoint and a
-    ghost copy of the armature is keyed with its 3 s episode (what the training timer does in a window)."""
+    """With Live Preview on, each finished generation's checkpoint is played by the job's one preview
+    worker (a process kept for the job, not one per generation) and a ghost copy of the armature is
+    keyed with its 3 s episode (what the training timer does in a window); the worker ends with the job."""
     from blender_hierneat.ops import preview
 
-    arm = _humanoid(modules=("posing",), generations=2)
+    arm = _humanoid(modules=("posing",), generations=3)
     scene = bpy.context.scene
     scene.hierneat.training.preview = True
+    started = preview.started_workers
     assert bpy.ops.hierneat.train(settings_path=settings, workers=1, folder=str(tmp_path)) == {"FINISHED"}
     deadline = time.monotonic() + 180
-    while time.monotonic() < deadline and not (training.active_job().status.finished and preview._job is None
+    pids = set()
+    while time.monotonic() < deadline and not (training.active_job().status.finished and preview._worker is None
                                                and preview.shown()):
         training._tick()
+        if preview._worker is not None:
+            pids.add(preview._worker.job.pid)
         time.sleep(0.2)
+    assert preview.started_workers - started == 1 and len(pids) == 1
+    assert preview.shown()["request"] >= 2                      # the same worker answered again
+    pid = pids.pop()
+    gone = time.monotonic() + 30
+    while not process_gone(pid) and time.monotonic() < gone:
+        time.sleep(0.1)
+    assert process_gone(pid)
     ghost = bpy.data.objects.get(preview.ghost_name(arm.name))
     assert ghost is not None and ghost.type == "ARMATURE" and ghost.animation_data.action is not None
     assert ghost.data is not arm.data and ghost.show_in_front

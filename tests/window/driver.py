@@ -248,11 +248,12 @@ def script():
     from blender_hierneat.ops import preview
 
     t = time.monotonic()
-    while preview._job is not None and time.monotonic() - t < 60:     # the last generation's preview
+    while preview.busy() and time.monotonic() - t < 60:              # the last generation's preview
         training._tick()
         yield
     ghost = bpy.data.objects.get(preview.ghost_name("humanoid16"))
     R["preview"] = dict(preview.shown())
+    R["preview_workers_started"] = preview.started_workers
     R["preview_ghost_keyed"] = bool(ghost and ghost.animation_data and ghost.animation_data.action)
     tr.preview = False
     for _ in range(10):
@@ -327,6 +328,12 @@ def script():
     item = pb.scene_pushes[pb.push_index]
     item.direction, item.force, item.duration = (0.0, 1.0, 0.0), 120.0, 0.2
     scene.frame_set(1)
+    # scroll the sidebar to its end (the Playback section, the bake's progress and outcome), as a user would
+    win, ui = window(), region_of(area_of("VIEW_3D"), "UI")
+    xdotool("mousemove", ui.x + ui.width // 2, win.height - (ui.y + ui.height // 2))
+    for _ in range(25):
+        xdotool("click", "5")
+    xdotool("mousemove", 400, 250)
     R["load_at_bake"] = os.getloadavg()[0]
     t = time.monotonic()
     with override():
@@ -334,7 +341,11 @@ def script():
     R["bake_returned_s"] = round(time.monotonic() - t, 3)
     bake_state = getattr(bpy.context.window_manager, "hierneat_bake", None)
     if bake_state is not None:
+        shot = False
         while bake_state.state == "RUNNING":
+            if not shot and bake_state.progress >= 0.2:
+                screenshot("6_baking.png")
+                shot = True
             yield
         R["bake_state"], R["bake_message"] = bake_state.state, bake_state.message
     R["bake_seconds"] = round(time.monotonic() - t, 2)

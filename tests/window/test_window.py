@@ -95,6 +95,7 @@ def test_the_real_timer_advances_the_progress(session):
 def test_live_preview_keys_a_ghost_while_training(session):
     assert session["preview_ghost_keyed"], session["preview"]
     assert session["preview"]["module"] in ("posing", "standing") and session["preview"]["generations"] >= 1
+    assert session["preview_workers_started"] == 1          # one preview process for the job, not one a generation
 
 
 def test_every_outcome_reaches_the_info_log(session):
@@ -166,6 +167,6 @@ def test_quitting_leaves_no_process(session):
 
 def test_screenshots_were_written(session):
     for name in ("1_dependencies_missing.png", "2_training.png", "4_cancelling.png", "5_failed.png",
-                 "6_baked.png", "7_push_arrow.png"):
+                 "6_baking.png", "6_baked.png", "7_push_arrow.png"):
         path = os.path.join(ARTEFACTS, name)
         assert os.path.getsize(path) > 10_000, name

@@ -29,7 +29,10 @@ class Cancelled(Exception):
     """The episode (and so the job) was asked to stop (SIGTERM, Ctrl-C, cancel, parent gone)."""
 
 
-CANCEL_CHECK_STEPS = 25   # control steps between looks at the cancel flag (0.5 s of simulated time)
+# Control steps between looks at the cancel flag: every one (a population's control step takes ~30-50 ms
+# of wall time under load, so the earlier 25 kept Cancel waiting 0.7 s; a look is one Event.is_set, ~0.1 us)
+CANCEL_CHECK_STEPS = 1
+PROGRESS_STEPS = 25       # control steps between progress calls (0.5 s simulated; a bake writes an event each)
 
 FAIL_NONE, FAIL_FELL, FAIL_COM, FAIL_POSE, FAIL_DIVERGED = 0, 1, 2, 3, 4
 FAIL_NAMES = {FAIL_NONE: "none", FAIL_FELL: "fell", FAIL_COM: "com", FAIL_POSE: "pose",
@@ -118,7 +121,7 @@ class EpisodeRunner:
         the default humanoid's numbers: the runner scales them to this rig (``self.scale``).
         ``cancel``: a threading.Event; when set, the episode stops within CANCEL_CHECK_STEPS
         control steps by raising Cancelled (a partial episode is never scored).
-        ``progress``: called as ``progress(steps done, steps)`` at the same cadence (a bake's progress bar).
+        ``progress``: called as ``progress(steps done, steps)`` every PROGRESS_STEPS (a bake's progress bar).
         """
         import mujoco.batch
 
@@ -154,11 +157,10 @@ class EpisodeRunner:
         fall_step = np.full(n, -1, np.int64)
 
         for k in range(K):
-            if k % CANCEL_CHECK_STEPS == 0:
-                if cancel is not None and cancel.is_set():
-                    raise Cancelled()
-                if progress is not None:
-                    progress(k, K)
+            if k % CANCEL_CHECK_STEPS == 0 and cancel is not None and cancel.is_set():
+                raise Cancelled()
+            if k % PROGRESS_STEPS == 0 and progress is not None:
+                progress(k, K)
             reach = phases[:, k] == PHASE_REACH                                # (n,)
             pq = sens[:, s["pelvis_quat"]]
             cos_a, sin_a = heading(pq, pelvis_forward)

@@ -537,20 +537,6 @@ def start_play_job(folder: str, controller: str, request, interpreter: str,
     return _start_play_worker(folder, play_command(interpreter, folder, controller, request), paths)
 
 
-def start_preview_job(folder: str, job_folder: str, interpreter: str, seconds: float = 3.0, fps: float = 24.0,
-                      paths: Optional[Sequence[str]] = None) -> PlayJob:
-    """Start a live preview of a running training job: ``sim preview`` plays the best controller of
-    ``job_folder``'s latest checkpoint (the current module's best genome on its own task) for
-    ``seconds``; follow it with :func:`poll_play_job` like a bake."""
-    check_interpreter(interpreter)
-    os.makedirs(folder, exist_ok=True)
-    cmd = [interpreter, "-m", WORKER_MODULE, "preview", "--rig", os.path.join(job_folder, "rig.json"),
-           "--checkpoint", os.path.join(job_folder, "ck"), "--seconds", repr(float(seconds)), "--fps",
-           repr(float(fps)), "--out", os.path.join(folder, "trajectory.json"),
-           "--events", os.path.join(folder, "events.jsonl"), "--watch-stdin"]
-    return _start_play_worker(folder, cmd, paths)
-
-
 def _start_play_worker(folder: str, cmd: list, paths: Optional[Sequence[str]]) -> PlayJob:
     log_path = os.path.join(folder, "worker.log")
     proc = _spawn(cmd, folder, log_path, paths)

@@ -123,132 +123,172 @@ class EpisodeRunner:
         control steps by raising Cancelled (a partial episode is never scored).
         ``progress``: called as ``progress(steps done, steps)`` every PROGRESS_STEPS (a bake's progress bar).
         """
-        import mujoco.batch
-
         schedules = schedule if isinstance(schedule, (list, tuple)) else [schedule]
         K, phases, targets_rel, forces, given_world = _stack_schedules(
             [sc.scaled(self.scale) for sc in schedules], n)
-
-        cm, s = self.cm, self.cm.sensor
-        b = self._batch(n, record)
-        b.reset(keyframe=0)
-        qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
-        xfrc, sens, force = b.bind("xfrc_applied"), b.bind("sensordata"), b.bind("actuator_force")
-        xfrc[...] = 0.0
-        alive = np.ones(n, bool)
-        survived = np.zeros(n, np.int64)
-        failure = np.zeros(n, np.int8)
-        sums = {k: np.zeros(n) for k in OBJECTIVES}
-        warn0 = b.warning[:, :, 1].sum(axis=1).copy()
-
-        dof_names = cm.spec.dof_names
-        J = match_dofs(cm.spec, task.pose_dofs) if task.pose_dofs is not None else dof_names
-        jmask = np.array([d in J for d in dof_names])
-        pose_target = np.array([task.target_pose.get(d, 0.0) for d in dof_names])
-        pelvis = cm.pelvis_body
-        pelvis_forward = self.inputs.pelvis_forward
-        hand_rel = self.rest_hand_rel(task)
-
-        reach_world = np.zeros((n, 3))
-        reach_end: list[list[float]] = [[] for _ in range(n)]
-        prev_reach = np.zeros(n, bool)
-        recorded = {"xpos": [], "xquat": [], "qpos": [], "phase": [], "target": [], "force": []} if record else None
-        pose_sq = np.zeros(n)
-        fall_step = np.full(n, -1, np.int64)
-
+        ep = _Episode(self, n, task, record)
         for k in range(K):
             if k % CANCEL_CHECK_STEPS == 0 and cancel is not None and cancel.is_set():
                 raise Cancelled()
             if k % PROGRESS_STEPS == 0 and progress is not None:
                 progress(k, K)
             reach = phases[:, k] == PHASE_REACH                                # (n,)
-            pq = sens[:, s["pelvis_quat"]]
-            cos_a, sin_a = heading(pq, pelvis_forward)
-            shoulder = sens[:, s["shoulder_pos"]]
-            start = reach & ~prev_reach
-            if start.any():
-                new_world = shoulder + from_heading(cos_a, sin_a, targets_rel[:, k])
-                reach_world[start] = new_world[start]
-            if given_world is not None:
-                reach_world[:] = given_world[:, k]
-            x = self.inputs(qpos, qvel, sens, reach.astype(float), reach_world)
-            ctrl[...] = targets_from_outputs(cm, net.activate(x))
+            ep.control(net, reach, targets_rel[:, k], None if given_world is None else given_world[:, k])
             f = forces[:, k]
-            xfrc[:, pelvis, :3] = f
-            ids = np.flatnonzero(alive)
-            if len(ids) == 0:
+            ep.xfrc[:, ep.pelvis, :3] = f
+            if not ep.step():
                 break
-            self.physics_steps += len(ids) * self.substeps
-            try:
-                b.step(ids=ids, nstep=self.substeps)
-            except mujoco.batch.SimulationError as exc:
-                bad = np.asarray(exc.ids)
-                alive[bad] = False
-                failure[bad] = FAIL_DIVERGED
-            warn = b.warning[:, :, 1].sum(axis=1)
-            finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
-            diverged = alive & ((warn > warn0) | ~finite)
-            failure[diverged] = FAIL_DIVERGED
-            alive &= ~diverged
-
-            # per-step errors, for the live individuals
-            theta = qpos[:, cm.dof_qpos]
-            d = (theta - pose_target) * jmask
-            pose_sq = row_sums(d * d)
-            com = sens[:, s["com"]]
-            feet_mid = 0.5 * (sens[:, s["left_foot_pos"]] + sens[:, s["right_foot_pos"]])
-            com_target = np.concatenate([feet_mid[:, :2], np.full((n, 1), self.rest_com_z)], axis=1)
-            com_sq = row_sums((com - com_target) ** 2)
-            feet_z = np.stack([sens[:, s["left_foot_pos"]][:, 2], sens[:, s["right_foot_pos"]][:, 2]], axis=1)
-            feet_sq = row_sums((feet_z - self.rest_feet_z) ** 2)
-            hand = sens[:, s["hand_pos"]]
-            rest_goal = sens[:, s["shoulder_pos"]] + from_heading(cos_a, sin_a, np.broadcast_to(hand_rel, (n, 3)))
-            hand_goal = np.where(reach[:, None], reach_world, rest_goal)
-            reach_dist = np.linalg.norm(hand - hand_goal, axis=1)
-            torque_sq = row_sums(force * force)
-            ending = reach & ((phases[:, k + 1] != PHASE_REACH) if k + 1 < K else True) & alive
-            for i in np.flatnonzero(ending):
-                reach_end[i].append(float(reach_dist[i]))
-
-            live = alive.copy()
-            sums["rest_pose"][live] += pose_sq[live]
-            sums["com"][live] += com_sq[live]
-            sums["feet"][live] += feet_sq[live]
-            sums["reach"][live] += reach_dist[live]
-            sums["torque"][live] += torque_sq[live]
-            sums["rest_pose_end"][live] = pose_sq[live]
-
-            fell = live & fallen(sens[:, s["head_pos"]][:, 2], self.rest_head_z, task.fall_head_drop)
-            fall_step[fell & (fall_step < 0)] = k
-            if terminate:
-                failure[fell & (failure == 0)] = FAIL_FELL
-                bad_com = np.zeros(n, bool)
-                if task.max_com_error is not None:
-                    bad_com = live & (np.linalg.norm((com - com_target)[:, :2], axis=1) > task.max_com_error)
-                    failure[bad_com & (failure == 0)] = FAIL_COM
-                bad_pose = np.zeros(n, bool)
-                if task.max_pose_rms is not None:
-                    bad_pose = live & (np.sqrt(pose_sq / max(jmask.sum(), 1)) > task.max_pose_rms)
-                    failure[bad_pose & (failure == 0)] = FAIL_POSE
-                alive &= ~(fell | bad_com | bad_pose)
-            survived[alive] += 1
+            leaving = (phases[:, k + 1] != PHASE_REACH) if k + 1 < K else True   # a reach phase ends here
+            hand_goal = ep.score(k, reach, leaving, terminate)
             if record:
-                recorded["xpos"].append(np.array(b.bind("xpos")))
-                recorded["xquat"].append(np.array(b.bind("xquat")))
-                recorded["qpos"].append(qpos.copy())
-                recorded["phase"].append(reach.astype(np.int8))
-                recorded["target"].append(hand_goal.copy())
-                recorded["force"].append(np.array(f))
-            prev_reach = reach
+                ep.record_step(reach, hand_goal, f)
+            ep.prev_reach = reach
+        return ep.result(K)
 
-        errors = _mean_errors(sums, survived)
-        fitness = fitness_fw(errors, task, survived, K)
-        fitness[failure == FAIL_DIVERGED] = 0.0
-        rms = np.sqrt(pose_sq / max(int(jmask.sum()), 1))
-        result = EpisodeResult(fitness=fitness, survived=survived, failure=failure, errors=errors,
-                               reach_end_errors=reach_end, pose_rms_end=rms, fall_step=fall_step)
-        if record:
-            result.record = {k: np.array(v) for k, v in recorded.items()}
+
+class _Episode:
+    """One :meth:`EpisodeRunner.run`: the batch's bound arrays, who is alive and why not, the
+    objectives' per-step sums, the reach targets, what is recorded. ``run`` drives it a control
+    step at a time: :meth:`control`, :meth:`step`, :meth:`score`, :meth:`record_step`, then :meth:`result`."""
+
+    def __init__(self, runner: EpisodeRunner, n: int, task: TaskSettings, record: bool):
+        cm = runner.cm
+        self.runner, self.cm, self.s, self.n, self.task = runner, cm, cm.sensor, n, task
+        b = self.b = runner._batch(n, record)
+        b.reset(keyframe=0)
+        self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        self.xfrc, self.sens, self.force = b.bind("xfrc_applied"), b.bind("sensordata"), b.bind("actuator_force")
+        self.xfrc[...] = 0.0
+        self.alive = np.ones(n, bool)
+        self.survived = np.zeros(n, np.int64)
+        self.failure = np.zeros(n, np.int8)
+        self.sums = {k: np.zeros(n) for k in OBJECTIVES}
+        self.warn0 = b.warning[:, :, 1].sum(axis=1).copy()
+
+        dof_names = cm.spec.dof_names
+        J = match_dofs(cm.spec, task.pose_dofs) if task.pose_dofs is not None else dof_names
+        self.jmask = np.array([d in J for d in dof_names])
+        self.pose_target = np.array([task.target_pose.get(d, 0.0) for d in dof_names])
+        self.pelvis = cm.pelvis_body
+        self.hand_rel = runner.rest_hand_rel(task)
+
+        self.reach_world = np.zeros((n, 3))
+        self.reach_end: list[list[float]] = [[] for _ in range(n)]
+        self.prev_reach = np.zeros(n, bool)
+        self.recorded = {"xpos": [], "xquat": [], "qpos": [], "phase": [], "target": [], "force": []} \
+            if record else None
+        self.pose_sq = np.zeros(n)
+        self.fall_step = np.full(n, -1, np.int64)
+        self.cos_a = self.sin_a = None      # the pelvis heading at the start of this control step
+
+    def control(self, net, reach: np.ndarray, target_rel: np.ndarray, given_world: Optional[np.ndarray]) -> None:
+        """This step's controls: a reach that starts gets its target (``target_rel`` in the pelvis'
+        heading frame, from the shoulder; or ``given_world``), then the network sets the PD targets."""
+        s, sens = self.s, self.sens
+        pq = sens[:, s["pelvis_quat"]]
+        self.cos_a, self.sin_a = heading(pq, self.runner.inputs.pelvis_forward)
+        shoulder = sens[:, s["shoulder_pos"]]
+        start = reach & ~self.prev_reach
+        if start.any():
+            new_world = shoulder + from_heading(self.cos_a, self.sin_a, target_rel)
+            self.reach_world[start] = new_world[start]
+        if given_world is not None:
+            self.reach_world[:] = given_world
+        x = self.runner.inputs(self.qpos, self.qvel, sens, reach.astype(float), self.reach_world)
+        self.ctrl[...] = targets_from_outputs(self.cm, net.activate(x))
+
+    def step(self) -> bool:
+        """Step every live simulation ``substeps`` times; False (nothing stepped) when none is alive.
+        A MuJoCo error, a new MuJoCo warning or a non-finite state fails the simulation as diverged."""
+        import mujoco.batch
+
+        alive, failure, runner = self.alive, self.failure, self.runner
+        ids = np.flatnonzero(alive)
+        if len(ids) == 0:
+            return False
+        runner.physics_steps += len(ids) * runner.substeps
+        try:
+            self.b.step(ids=ids, nstep=runner.substeps)
+        except mujoco.batch.SimulationError as exc:
+            bad = np.asarray(exc.ids)
+            alive[bad] = False
+            failure[bad] = FAIL_DIVERGED
+        warn = self.b.warning[:, :, 1].sum(axis=1)
+        finite = np.all(np.isfinite(self.qpos), axis=1) & np.all(np.isfinite(self.qvel), axis=1)
+        diverged = alive & ((warn > self.warn0) | ~finite)
+        failure[diverged] = FAIL_DIVERGED
+        alive &= ~diverged
+        return True
+
+    def score(self, k: int, reach: np.ndarray, leaving, terminate: bool) -> np.ndarray:
+        """Add this step's errors to the live individuals' sums, note reach-phase ends (``leaving``:
+        the next step is not a reach) and falls; with ``terminate``, stop the ones that fell or left
+        the task's bounds. Returns the hand's goal (n, 3)."""
+        s, sens, n, task, alive, failure = self.s, self.sens, self.n, self.task, self.alive, self.failure
+        theta = self.qpos[:, self.cm.dof_qpos]
+        d = (theta - self.pose_target) * self.jmask
+        pose_sq = self.pose_sq = row_sums(d * d)
+        com = sens[:, s["com"]]
+        feet_mid = 0.5 * (sens[:, s["left_foot_pos"]] + sens[:, s["right_foot_pos"]])
+        com_target = np.concatenate([feet_mid[:, :2], np.full((n, 1), self.runner.rest_com_z)], axis=1)
+        com_sq = row_sums((com - com_target) ** 2)
+        feet_z = np.stack([sens[:, s["left_foot_pos"]][:, 2], sens[:, s["right_foot_pos"]][:, 2]], axis=1)
+        feet_sq = row_sums((feet_z - self.runner.rest_feet_z) ** 2)
+        hand = sens[:, s["hand_pos"]]
+        rest_goal = sens[:, s["shoulder_pos"]] + from_heading(self.cos_a, self.sin_a,
+                                                               np.broadcast_to(self.hand_rel, (n, 3)))
+        hand_goal = np.where(reach[:, None], self.reach_world, rest_goal)
+        reach_dist = np.linalg.norm(hand - hand_goal, axis=1)
+        torque_sq = row_sums(self.force * self.force)
+        ending = reach & leaving & alive
+        for i in np.flatnonzero(ending):
+            self.reach_end[i].append(float(reach_dist[i]))
+
+        live = alive.copy()
+        sums = self.sums
+        sums["rest_pose"][live] += pose_sq[live]
+        sums["com"][live] += com_sq[live]
+        sums["feet"][live] += feet_sq[live]
+        sums["reach"][live] += reach_dist[live]
+        sums["torque"][live] += torque_sq[live]
+        sums["rest_pose_end"][live] = pose_sq[live]
+
+        fell = live & fallen(sens[:, s["head_pos"]][:, 2], self.runner.rest_head_z, task.fall_head_drop)
+        self.fall_step[fell & (self.fall_step < 0)] = k
+        if terminate:
+            failure[fell & (failure == 0)] = FAIL_FELL
+            bad_com = np.zeros(n, bool)
+            if task.max_com_error is not None:
+                bad_com = live & (np.linalg.norm((com - com_target)[:, :2], axis=1) > task.max_com_error)
+                failure[bad_com & (failure == 0)] = FAIL_COM
+            bad_pose = np.zeros(n, bool)
+            if task.max_pose_rms is not None:
+                bad_pose = live & (np.sqrt(pose_sq / max(self.jmask.sum(), 1)) > task.max_pose_rms)
+                failure[bad_pose & (failure == 0)] = FAIL_POSE
+            alive &= ~(fell | bad_com | bad_pose)
+        self.survived[alive] += 1
+        return hand_goal
+
+    def record_step(self, reach: np.ndarray, hand_goal: np.ndarray, force: np.ndarray) -> None:
+        """Keep this step's body poses, joint angles, phase, hand goal and push (playback)."""
+        r = self.recorded
+        r["xpos"].append(np.array(self.b.bind("xpos")))
+        r["xquat"].append(np.array(self.b.bind("xquat")))
+        r["qpos"].append(self.qpos.copy())
+        r["phase"].append(reach.astype(np.int8))
+        r["target"].append(hand_goal.copy())
+        r["force"].append(np.array(force))
+
+    def result(self, K: int) -> EpisodeResult:
+        """The episode's fitness (eq. 6; 0 for a diverged simulation), errors and what was recorded."""
+        errors = _mean_errors(self.sums, self.survived)
+        fitness = fitness_fw(errors, self.task, self.survived, K)
+        fitness[self.failure == FAIL_DIVERGED] = 0.0
+        rms = np.sqrt(self.pose_sq / max(int(self.jmask.sum()), 1))
+        result = EpisodeResult(fitness=fitness, survived=self.survived, failure=self.failure, errors=errors,
+                               reach_end_errors=self.reach_end, pose_rms_end=rms, fall_step=self.fall_step)
+        if self.recorded is not None:
+            result.record = {k: np.array(v) for k, v in self.recorded.items()}
         return result
 
 

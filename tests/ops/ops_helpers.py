@@ -75,8 +75,8 @@ def box_around(head, tail, rot, r=0.04):
 
 
 def small_spec(meshless=("head",)):
-    """A RigSpec of BIPED through rig_build (the one path every rig takes); ``meshless`` bodies
-    have no mesh and get rig_build's fallback capsule."""
+    """A RigSpec of BIPED through rig.build.build_rigspec (the one path every rig takes); ``meshless`` bodies
+    have no mesh and get its fallback capsule."""
     import numpy as np
 
     from blender_hierneat.sim.rig.spec import Roles

@@ -13,7 +13,7 @@ No bpy. Plain Python + neat. See DESIGN.md section 5.
 - `HierGenome` also pins the output nodes (shared by all modules, immutable by
   evolution) to bias 0, response 1, identity, sum after every creation, crossover
   and mutation; random draws are unchanged, only the stored values are reset.
-  The network compiler (neat_net) additionally ignores output-node attributes: a
+  The network compiler (neat.network) additionally ignores output-node attributes: a
   network output is always the raw sum of its incoming weighted values.
 - `HierReproduction` (JSON-able state, GC paused) and `HierStagnation` (too many
   species retire the least fit instead of neat's "Configuration conflict" crash).

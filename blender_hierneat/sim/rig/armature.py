@@ -3,7 +3,7 @@
 ``ops/rig_extract.py`` reads a Blender armature and its meshes into an
 :class:`ArmatureData` (bones and vertices in WORLD space, metres); this module
 decides what becomes a body and builds the RigSpec through the one shared path,
-:func:`rig_build.build_rigspec`. Splitting it this way keeps every decision
+:func:`.build.build_rigspec`. Splitting it this way keeps every decision
 testable without Blender.
 
 Rules (documented for users in the panel's tooltips):

@@ -22,7 +22,7 @@ from typing import Optional
 PARTS = ("pelvis", "spine", "neck", "head", "shoulder", "upper_arm", "forearm", "hand", "finger",
          "thigh", "shin", "foot", "toes", "end", "helper", "other")
 
-# Joint kind (a key of rig_build.GAIN_TABLE) per body part.
+# Joint kind (a key of rig.build.GAIN_TABLE) per body part.
 KIND_OF_PART = {
     "pelvis": "generic", "spine": "spine", "neck": "neck", "head": "neck",
     "shoulder": "shoulder", "upper_arm": "shoulder", "forearm": "elbow", "hand": "generic",
@@ -67,7 +67,7 @@ class BoneClass:
 
     @property
     def kind(self) -> str:
-        """The joint kind, a key of ``rig_build.GAIN_TABLE``."""
+        """The joint kind, a key of ``rig.build.GAIN_TABLE``."""
         return KIND_OF_PART[self.part]
 
 

@@ -2,7 +2,7 @@
 
 A job is a folder (rig.json, events.jsonl, ck/, controller.json, worker.log)
 and one worker process, ``<interpreter> -m blender_hierneat.sim train ...``
-(the training CLI in :mod:`..sim.cli`), started with its stdin a pipe that we
+(the training CLI in :mod:`..cli`), started with its stdin a pipe that we
 hold open and never write: when Blender dies the pipe closes and the worker
 (``--watch-stdin``) checkpoints, writes its best controller and exits.
 

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from typing import Optional, Sequence
 
 from . import jobs
-from .events import read_events
 
 WAITING, DONE, FAILED = "WAITING", "DONE", "FAILED"
 
@@ -87,10 +86,7 @@ def poll_preview(worker: PreviewWorker) -> Optional[PreviewAnswer]:
     if not worker.busy:
         return None
     job = worker.job
-    rc = job.process.poll()
-    events: list = []
-    if os.path.exists(job.events_path):
-        events, job.offset = read_events(job.events_path, job.offset)
+    rc, events = job.read_new_events()
     for ev in events:
         if ev.get("request") != worker.asked or ev.get("type") not in ("done", "error"):
             continue
@@ -102,9 +98,7 @@ def poll_preview(worker: PreviewWorker) -> Optional[PreviewAnswer]:
     if rc is not None:
         worker.answered = worker.asked
         job.status.state = jobs.FAILED
-        tail = jobs._log_tail(job.log_path)
-        return PreviewAnswer(FAILED, worker.asked, {}, message=f"the preview worker exited with code {rc}"
-                             + (f": {tail}" if tail else ""))
+        return PreviewAnswer(FAILED, worker.asked, {}, message=job.exit_message("preview worker", rc))
     return None
 
 

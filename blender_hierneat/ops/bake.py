@@ -14,7 +14,7 @@ rates differ). Frames past the end of the trajectory are not keyed.
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Iterator, Optional
 
 import bpy
 import numpy as np
@@ -120,7 +120,22 @@ def check_bake_target(armature_obj: Optional[bpy.types.Object], bones, what: str
 def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_start: Optional[int] = None,
                     frame_end: Optional[int] = None, fps: Optional[float] = None,
                     scene: Optional[bpy.types.Scene] = None) -> bpy.types.Action:
-    """Key ``traj`` onto ``armature_obj`` as a new action (assigned to it) and return the action.
+    """Key ``traj`` onto ``armature_obj`` as a new action (assigned to it) and return the action
+    (:func:`bake_steps` run to the end)."""
+    steps = bake_steps(armature_obj, traj, frame_start=frame_start, frame_end=frame_end, fps=fps, scene=scene)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
+
+
+def bake_steps(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_start: Optional[int] = None,
+               frame_end: Optional[int] = None, fps: Optional[float] = None,
+               scene: Optional[bpy.types.Scene] = None) -> Iterator[None]:
+    """The bake as a generator: each ``next()`` keys one F-curve (a timer can spread a long bake
+    over its ticks); the action is its return value (``StopIteration.value``). Nothing is checked
+    or changed before the first ``next()``.
 
     Defaults: the scene's frame range and fps (``scene`` default: the context
     scene). Bones driven by the trajectory get quaternion rotation mode; the
@@ -174,11 +189,13 @@ def bake_trajectory(armature_obj: bpy.types.Object, traj: Trajectory, *, frame_s
     root_name = traj.root_bone
     for k in range(3):
         _fill(new_fcurve(f'pose.bones["{_escape(root_name)}"].location', k, root_name), frames, location[:, k])
+        yield
     for body in traj.bodies:
         q = make_continuous(resample(traj.rotations[body.bone], traj.fps, times, quaternion=True))
         path = f'pose.bones["{_escape(body.bone)}"].rotation_quaternion'
         for k in range(4):
             _fill(new_fcurve(path, k, body.bone), frames, q[:, k])
+            yield
     return action
 
 

@@ -12,8 +12,8 @@ are written on the main thread.
    with the current frame restored);
 3. ``simulate``: the worker (:func:`..sim.training.jobs.start_play_job`,
    ``python -m blender_hierneat.sim play``) with progress on ``window_manager.hierneat_bake``;
-4. ``read``: a thread parses the trajectory; then the keys are written
-   (:func:`.bake.bake_trajectory`, tens of ms for 16 bones x 1000 frames) and the outcome is
+4. ``read``: a thread parses the trajectory; then the keys are written a few F-curves a tick
+   (:func:`.bake.bake_steps`, tens of ms in all for 16 bones x 1000 frames) and the outcome is
    reported in the status bar and the Info log.
 
 ``hierneat.bake_cancel`` stops it in any phase. In background mode (no timers) the bake runs in
@@ -28,7 +28,7 @@ import traceback
 from typing import Optional
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, StringProperty
+from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from ..sim.control.trajectory import TrajectoryError
 from ..sim.neat.genome import ControllerError
@@ -40,6 +40,7 @@ _USER_ERRORS = (TrajectoryError, ControllerError, RigError, ValueError, OSError)
 
 POLL_SECONDS = 0.1
 SAMPLE_BUDGET_S = 0.03          # frame_set sampling of a reach target: at most this much a tick
+KEY_BUDGET_S = 0.03             # writing the keys: F-curves for this long a tick (16 bones x 1000 frames: ~3 ticks)
 STATES = (("IDLE", "Idle", ""), ("RUNNING", "Running", ""), ("DONE", "Done", ""),
           ("CANCELLED", "Cancelled", ""), ("FAILED", "Failed", ""))
 
@@ -49,6 +50,8 @@ class HIERNEAT_PG_bake(bpy.types.PropertyGroup):
 
     state: EnumProperty(name="State", items=STATES, default="IDLE")
     progress: FloatProperty(name="Progress", subtype="FACTOR", min=0.0, max=1.0)
+    percent: IntProperty(name="Progress", subtype="PERCENTAGE", min=0, max=100, description="Simulated so far",
+                         get=lambda self: int(round(100 * self.progress)))    # Blender < 4.0 draws this bar
     message: StringProperty(name="Message")
 
 
@@ -68,6 +71,7 @@ class _Pending:
         self.at = None
         self.timing = None             # (frame_start, fps, seconds, steps)
         self.job: Optional[jobs.PlayJob] = None
+        self.keyer = None              # the bake_steps generator writing the keys, a few F-curves a tick
         self.thread: Optional[threading.Thread] = None
         self.trajectory = None
         self.error: Optional[BaseException] = None
@@ -172,21 +176,27 @@ def _sampled(p: _Pending, state) -> None:
     state.message = f"simulating {p.full_request.seconds:.1f} s"
 
 
-def _finish(p: _Pending, st: jobs.PlayStatus) -> tuple:
-    """Key the trajectory (DONE) and return (level, message) for the report."""
+def _key_some(p: _Pending, st: jobs.PlayStatus) -> Optional[tuple]:
+    """Write F-curves for about KEY_BUDGET_S (:func:`.bake.bake_steps`); when all are written,
+    (report level, message)."""
+    import time
+
     from . import bake as bake_mod
 
-    if st.state != jobs.DONE:
-        return ("WARNING", "bake cancelled") if st.state == jobs.CANCELLED else ("ERROR", f"bake failed: {st.message}")
     scene, arm = _objects(p)
-    if p.error is not None:
-        raise p.error
-    traj = p.trajectory
-    action = bake_mod.bake_trajectory(arm, traj, scene=scene)
-    frames, _ = bake_mod.sample_frames(traj, scene.frame_start, scene.frame_end, bake_mod.scene_fps(scene))
-    text = st.summary.get("description", "")
-    return "INFO", (f"baked {len(frames)} frames of {len(traj.bodies)} bones into {action.name!r} "
-                    f"({p.describe}: {text})")
+    if p.keyer is None:
+        p.phase = "key"
+        p.keyer = bake_mod.bake_steps(arm, p.trajectory, scene=scene)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < KEY_BUDGET_S:
+        try:
+            next(p.keyer)
+        except StopIteration as done:
+            action, traj = done.value, p.trajectory
+            frames, _ = bake_mod.sample_frames(traj, scene.frame_start, scene.frame_end, bake_mod.scene_fps(scene))
+            return "INFO", (f"baked {len(frames)} frames of {len(traj.bodies)} bones into {action.name!r} "
+                            f"({p.describe}: {st.summary.get('description', '')})")
+    return None
 
 
 def _advance(p: _Pending, state) -> Optional[tuple]:
@@ -228,9 +238,13 @@ def _advance(p: _Pending, state) -> Optional[tuple]:
 
         p.in_thread(read)
         return None
-    if st.finished:
-        return _finish(p, st)
-    return None
+    if not st.finished:
+        return None
+    if st.state != jobs.DONE:
+        return ("WARNING", "bake cancelled") if st.state == jobs.CANCELLED else ("ERROR", f"bake failed: {st.message}")
+    if p.error is not None:                        # the trajectory could not be read
+        raise p.error
+    return _key_some(p, st)
 
 
 def _tick() -> Optional[float]:
@@ -310,7 +324,7 @@ def draw_bake(layout: bpy.types.UILayout, context: bpy.types.Context) -> bool:
         if hasattr(col, "progress"):
             col.progress(factor=state.progress, type="BAR", text=f"Baking {int(round(state.progress * 100))}%")
         else:
-            col.prop(state, "progress", text="Baking", slider=True)
+            col.prop(state, "percent", text="Baking", slider=True)      # "Baking 21 %", not "0.21"
         if state.message:
             deps.draw_wrapped(col, context, state.message, icon="BLANK1", limit=3)    # which phase it is in
         col.operator("hierneat.bake_cancel", icon="CANCEL")

@@ -12,12 +12,16 @@ _handle = None
 
 
 class HIERNEAT_UL_pushes(bpy.types.UIList):
-    """One row per placed push: frame and force."""
+    """One row per placed push: ``frame: force`` (one label: at the default sidebar width a row holds
+    about 13 characters; two labels split it in halves and cut "Frame 61" to "Fra…"; the editor
+    below the list names the fields)."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
-        row = layout.row(align=True)
-        row.label(text=f"Frame {item.frame}", icon="FORCE_FORCE")
-        row.label(text=f"{item.force:.0f} N")
+        layout.label(text=push_row_text(item), icon="FORCE_FORCE")
+
+
+def push_row_text(item) -> str:
+    return f"{item.frame}: {item.force:.0f} N"
 
 
 class HIERNEAT_OT_push_add(bpy.types.Operator):

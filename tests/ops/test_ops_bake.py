@@ -189,3 +189,29 @@ def test_bake_when_the_root_body_has_a_merged_parent_bone():
     traj = random_trajectory(spec, 12, fps=scene.render.fps / scene.render.fps_base, seed=9)
     bake_trajectory(arm, traj)
     assert_pose_matches(arm, spec, traj, 1, [0, 6, 11])
+
+
+def test_bake_steps_keys_one_fcurve_a_step_and_ends_with_what_bake_trajectory_writes():
+    """The timer's way of keying a long bake (a few F-curves a tick): nothing changes before the
+    first step, one F-curve a step, the same keys as the bake in one call."""
+    from blender_hierneat.ops.bake import bake_steps, object_fcurves
+
+    assert bpy.ops.hierneat.add_humanoid() == {"FINISHED"}
+    obj = bpy.context.active_object
+    spec = RigSpec.load(DEFAULT_RIG)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 50
+    traj = random_trajectory(spec, 50, fps=scene.render.fps / scene.render.fps_base, seed=2)
+    steps = bake_steps(obj, traj)
+    assert obj.animation_data is None and len(bpy.data.actions) == 0
+    count = 0
+    while True:
+        try:
+            next(steps)
+            count += 1
+            assert len(object_fcurves(obj)) == count
+        except StopIteration as done:
+            action = done.value
+            break
+    assert count == 3 + 4 * len(spec.bodies) and obj.animation_data.action == action
+    assert_pose_matches(obj, spec, traj, 1, [0, 25, 49])

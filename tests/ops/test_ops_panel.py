@@ -182,7 +182,8 @@ def test_a_running_bake_shows_its_bar_its_phase_and_cancel_then_its_outcome_whol
     log = []
     assert baking.draw_bake(RecordingLayout(log), bpy.context) is True
     assert ("label", "sampling target: 40%") in log and ("operator", "hierneat.bake_cancel") in log
-    assert ("progress", "Baking 40%") in log or ("prop", "progress") in log
+    assert ("progress", "Baking 40%") in log or ("prop", "percent") in log      # Blender 4.0+ / 3.4
+    assert state.percent == 40                                    # 3.4's bar reads "40 %", not "0.40"
     state.state = "FAILED"
     state.message = ("bake failed: armature 'Armature' has no bone(s) pelvis, thigh_l that the controller "
                      "(trained on rig 'humanoid16') drives (2 of its 16 bones are missing: another rig?)")
@@ -190,3 +191,14 @@ def test_a_running_bake_shows_its_bar_its_phase_and_cancel_then_its_outcome_whol
     assert baking.draw_bake(RecordingLayout(log), bpy.context) is False
     text = " ".join(x[1] for x in log if x[0] == "label")
     assert text == state.message                                  # wrapped into labels, none cut
+
+
+def test_a_placed_push_row_fits_the_list_at_the_default_width():
+    """A list row at the default sidebar width holds about 13 characters (screenshot: two labels
+    cut "Frame 61" to "Fra…")."""
+    from blender_hierneat.ops import pushes
+
+    pb = bpy.context.scene.hierneat.playback
+    item = pb.scene_pushes.add()
+    item.frame, item.force = 1000, 1500.0
+    assert pushes.push_row_text(item) == "1000: 1500 N" and len(pushes.push_row_text(item)) <= 13

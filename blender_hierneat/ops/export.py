@@ -15,6 +15,7 @@ from typing import Iterator
 import bpy
 
 from ..sim.rig.spec import RigError
+from ..sim.util.jsonio import atomic_path
 
 FORMATS = {"GLB": ".glb", "FBX": ".fbx"}
 
@@ -122,12 +123,9 @@ def export_animation(context: bpy.types.Context, arm_obj: bpy.types.Object, file
         raise RigError("no file path given")
     if not path.lower().endswith(FORMATS[fmt]):
         path += FORMATS[fmt]
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp{FORMATS[fmt]}")
-    if context.mode != "OBJECT" and bpy.ops.object.mode_set.poll():
-        bpy.ops.object.mode_set(mode="OBJECT")
-    try:
+    with atomic_path(path, f".tmp{FORMATS[fmt]}") as tmp:
+        if context.mode != "OBJECT" and bpy.ops.object.mode_set.poll():
+            bpy.ops.object.mode_set(mode="OBJECT")
         with selected_only(context, character_objects(context, arm_obj)):
             if fmt == "GLB":
                 op = bpy.ops.export_scene.gltf
@@ -137,8 +135,4 @@ def export_animation(context: bpy.types.Context, arm_obj: bpy.types.Object, file
                 result = op(filepath=tmp, **supported_settings(op, FBX_SETTINGS))
         if "FINISHED" not in result or not os.path.isfile(tmp):
             raise RigError(f"Blender's {fmt} exporter did not finish (see the console)")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return os.path.abspath(path)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 from typing import Sequence
 
+from ..util.jsonio import atomic_path
 from .events import iter_events
 
 
@@ -87,10 +88,9 @@ def save_figure(fig, out_png: str, dpi: int = 110) -> str:
     """Write a matplotlib figure as a PNG atomically (temp file, then rename), close it; returns the path."""
     import matplotlib.pyplot as plt
 
-    folder = os.path.dirname(os.path.abspath(out_png))
-    os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(out_png)}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    os.replace(tmp, out_png)
+    try:
+        with atomic_path(out_png, ".tmp.png") as tmp:
+            fig.savefig(tmp, dpi=dpi)
+    finally:
+        plt.close(fig)
     return out_png

@@ -4,17 +4,19 @@ Every user file (rig, controller, trajectory, checkpoint, job) is read with
 :func:`load_json_file` (size-bounded, the path in every message) and
 :func:`strict_json_loads` (NaN/Infinity rejected, truncation named), and
 written with :func:`atomic_write_text` (temp file in the same folder, then a
-rename, so a crash never leaves half a file). Each file type has its own
+rename, so a crash never leaves half a file; :func:`atomic_path` does the same for
+any writer: figures, Blender's exporters). Each file type has its own
 error class derived from :class:`HierneatError`, so a caller can catch one
 kind or all of them.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Iterator, Optional
 
 
 class HierneatError(ValueError):
@@ -92,20 +94,30 @@ def load_json_file(path: str, what: str, max_bytes: int, error: type, parse: Cal
         raise error(f"{path}: {exc}") from None
 
 
-def atomic_write_text(path: str, text: str) -> None:
-    """Write text to path via a temporary file in the same folder and a rename."""
+@contextlib.contextmanager
+def atomic_path(path: str, suffix: str = ".tmp") -> Iterator[str]:
+    """A temporary path in ``path``'s folder (created) to write to: it replaces ``path`` by a
+    rename when the block ends, and is removed if the block raises, so ``path`` is either the
+    old file or the whole new one. ``suffix`` ends the temporary name (an exporter may want
+    its extension)."""
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}.tmp")
+    tmp = os.path.join(folder, f".{os.path.basename(path)}.{os.getpid()}{suffix}")
     try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        yield tmp
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def atomic_write_text(path: str, text: str) -> None:
+    """Write text to path via a temporary file in the same folder and a rename."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
 
 
 def check_format(data: Any, fmt: str, what: str, error: type = HierneatError) -> dict:

@@ -15,6 +15,7 @@ import bpy
 
 from ..sim.rig.spec import ROLE_NAMES
 from ..sim.training.jobs import can_resume
+from .bake import scene_fps
 from .baking import draw_bake
 from .preview import shown as preview_shown
 from .pushes import draw_pushes
@@ -271,7 +272,7 @@ def draw_playback(layout: bpy.types.UILayout, context: bpy.types.Context) -> Non
         op.filepath = pb.trajectory_path
     scene = context.scene
     layout.label(text=f"Frames {scene.frame_start}-{scene.frame_end} at "
-                      f"{scene.render.fps / scene.render.fps_base:g} fps")
+                      f"{scene_fps(scene):g} fps")
     col = layout.column(align=True)
     col.prop(pb, "export_format", text="")
     col.prop(pb, "export_path", text="")

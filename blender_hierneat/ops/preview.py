@@ -16,6 +16,7 @@ import bpy
 
 from ..sim.training import jobs
 from ..sim.training import preview as sim_preview
+from .bake import scene_fps
 
 PREVIEW_SECONDS = 3.0
 _worker: Optional[sim_preview.PreviewWorker] = None
@@ -73,7 +74,7 @@ def _ask(context: bpy.types.Context, train_job: jobs.Job) -> None:
     from .training import job_preferences
 
     scene = context.scene
-    fps = scene.render.fps / scene.render.fps_base
+    fps = scene_fps(scene)
     try:
         if _worker is None or not _worker.alive:
             interpreter, _ = job_preferences(context)
@@ -104,7 +105,7 @@ def _key_ghost(scene: bpy.types.Scene, armature: str, path: str, summary: dict) 
         ghost.show_in_front = True
         ghost.data.display_type = "STICK"
     traj = Trajectory.load(path)
-    fps = scene.render.fps / scene.render.fps_base
+    fps = scene_fps(scene)
     bake_trajectory(ghost, traj, frame_start=scene.frame_start, frame_end=scene.frame_start + traj.frame_count - 1,
                     fps=fps, scene=scene)
     _shown.clear()

@@ -8,6 +8,8 @@ import math
 
 import bpy
 
+from .bake import scene_fps
+
 _handle = None
 
 
@@ -79,7 +81,7 @@ def draw_pushes(layout, context) -> None:
 
 def active_pushes(scene) -> list:
     """(direction unit vector, force N) of the placed pushes acting at the scene's current frame."""
-    fps = scene.render.fps / scene.render.fps_base
+    fps = scene_fps(scene)
     now = scene.frame_current
     out = []
     for p in scene.hierneat.playback.scene_pushes:

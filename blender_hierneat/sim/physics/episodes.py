@@ -23,7 +23,8 @@ import numpy as np
 from ..util.geometry import from_heading, heading
 from .layout import InputBuilder, Layout, targets_from_outputs
 from .mjcf import CompiledModel
-from .tasks import OBJECTIVES, PHASE_REACH, TaskSettings, fallen, fitness_fw, match_dofs, task_scale
+from .tasks import (OBJECTIVES, PHASE_REACH, TaskSettings, fallen, fitness_fw, match_dofs, resolve_target_pose,
+                    task_scale)
 
 class Cancelled(Exception):
     """The episode (and so the job) was asked to stop (SIGTERM, Ctrl-C, cancel, parent gone)."""
@@ -78,10 +79,18 @@ class EpisodeRunner:
         self.rest_com_z = float(rest[s["com"]][2])
         self.rest_feet_z = np.array([rest[s["left_foot_pos"]][2], rest[s["right_foot_pos"]][2]])
         self._hand_rel: dict = {}
+        self._poses: dict = {}
         self.substeps = cm.settings.substeps
         self.control_hz = cm.settings.control_hz
-        self.scale = task_scale(cm.spec)     # reach distances and push forces for this rig's size
+        self.scale = task_scale(cm.spec, self.rest_head_z)     # this rig's size: see TaskScale
         self.physics_steps = 0      # physics steps stepped so far, over all episodes (for benchmarks)
+
+    def target_pose(self, task: TaskSettings) -> dict:
+        """The task's target pose in this rig's DoF names (see tasks.resolve_target_pose)."""
+        key = tuple(sorted(task.target_pose.items()))
+        if key not in self._poses:
+            self._poses[key] = resolve_target_pose(self.cm.spec, task.target_pose)
+        return self._poses[key]
 
     def rest_hand_rel(self, task: TaskSettings) -> np.ndarray:
         """Hand minus right shoulder (world, m) in the task's target pose: where "return" goes."""
@@ -92,8 +101,9 @@ class EpisodeRunner:
             m = self.cm.model
             d = mujoco.MjData(m)
             mujoco.mj_resetDataKeyframe(m, d, 0)
+            pose = self.target_pose(task)
             for i, name in enumerate(self.cm.spec.dof_names):
-                d.qpos[self.cm.dof_qpos[i]] = task.target_pose.get(name, 0.0)
+                d.qpos[self.cm.dof_qpos[i]] = pose.get(name, 0.0)
             mujoco.mj_forward(m, d)
             s = self.cm.sensor
             self._hand_rel[key] = (d.sensordata[s["hand_pos"]] - d.sensordata[s["shoulder_pos"]]).copy()
@@ -118,11 +128,13 @@ class EpisodeRunner:
         """Run one episode of ``n`` individuals; ``net.activate(x (n, n_in)) -> (n, n_out)``.
 
         ``schedule``: one Schedule for all, or a list of n (one per individual, same length), in
-        the default humanoid's numbers: the runner scales them to this rig (``self.scale``).
+        the default humanoid's numbers: the runner scales them to this rig (``self.scale``), and
+        the task's fall thresholds and error scales too (``TaskScale.task``).
         ``cancel``: a threading.Event; when set, the episode stops within CANCEL_CHECK_STEPS
         control steps by raising Cancelled (a partial episode is never scored).
         ``progress``: called as ``progress(steps done, steps)`` every PROGRESS_STEPS (a bake's progress bar).
         """
+        task = self.scale.task(task)        # thresholds and error scales for this rig's size
         schedules = schedule if isinstance(schedule, (list, tuple)) else [schedule]
         K, phases, targets_rel, forces, given_world = _stack_schedules(
             [sc.scaled(self.scale) for sc in schedules], n)
@@ -168,7 +180,8 @@ class _Episode:
         dof_names = cm.spec.dof_names
         J = match_dofs(cm.spec, task.pose_dofs) if task.pose_dofs is not None else dof_names
         self.jmask = np.array([d in J for d in dof_names])
-        self.pose_target = np.array([task.target_pose.get(d, 0.0) for d in dof_names])
+        pose = runner.target_pose(task)
+        self.pose_target = np.array([pose.get(d, 0.0) for d in dof_names])
         self.pelvis = cm.pelvis_body
         self.hand_rel = runner.rest_hand_rel(task)
 

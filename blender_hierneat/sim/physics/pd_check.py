@@ -18,7 +18,7 @@ import numpy as np
 
 from ..rig.report import MassRow, mass_rows
 from .mjcf import CompiledModel, SimSettings, compile_model, rest_overlaps
-from .tasks import FALL_HEAD_DROP, fallen  # noqa: F401  (FALL_HEAD_DROP: the rule's default drop, m)
+from .tasks import FALL_HEAD_DROP, fallen, size_of
 GIVE_WAY_RAD = 0.2       # a joint has given way once it is this far (rad) from its rest angle
 SATURATED = 0.98         # an actuator at this fraction of its torque limit is saturated
 
@@ -46,6 +46,7 @@ def _run(cm: CompiledModel, seconds: float, support: Optional[np.ndarray] = None
     mujoco.mj_forward(m, d)
     head, com = cm.sensor["head_pos"], cm.sensor["com"]
     head0 = float(d.sensordata[head][2])
+    drop = FALL_HEAD_DROP * size_of(head0)     # the fall rule scaled to the rig's size, as in training
     com0 = d.sensordata[com].copy()
     limits = np.abs(m.actuator_forcerange[:, 1])
     nstep = int(round(seconds / m.opt.timestep))
@@ -66,7 +67,7 @@ def _run(cm: CompiledModel, seconds: float, support: Optional[np.ndarray] = None
             j = int(np.argmax(err))
             if err[j] > GIVE_WAY_RAD:
                 give_way = (i + 1, j, float(err[j]), bool(abs(d.actuator_force[j]) >= SATURATED * limits[j]))
-        if fall is None and fallen(d.sensordata[head][2], head0):
+        if fall is None and fallen(d.sensordata[head][2], head0, drop):
             fall = i + 1
     warnings = {mujoco.mjtWarning(k).name: int(w.number) for k, w in enumerate(d.warning) if w.number}
     return _Run(nstep, float(m.opt.timestep), fall, diverged, drift, warnings, com_exit, give_way)
@@ -75,7 +76,7 @@ def _run(cm: CompiledModel, seconds: float, support: Optional[np.ndarray] = None
 def rest_pose_stand(cm: CompiledModel, seconds: float = 20.0) -> dict:
     """Simulate the home pose with PD targets at the rest angles and no controller.
 
-    Returns seconds upright (head above rest height - FALL_HEAD_DROP), the
+    Returns seconds upright (head above rest height - FALL_HEAD_DROP x the rig's size), the
     largest centre-of-mass drift (m), MuJoCo's warning counts and step count.
     """
     r = _run(cm, seconds)

@@ -20,7 +20,7 @@ Objectives (all >= 0):
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Optional
 
 import numpy as np
@@ -180,6 +180,77 @@ def dof_groups(spec) -> dict:
             for k, v in bodies.items()}
 
 
+# The default humanoid's DoFs a target pose may name, for rigs that name their joints otherwise:
+# the body that has the DoF (by role) and its rotation axis in the world at rest (the default
+# humanoid's; tests check them against rigs/humanoid16.json). x: the character's left, -y: forward.
+_R2 = 0.7071
+REFERENCE_POSE_DOFS = {
+    "shoulder_r_x": ("right_shoulder", (-_R2, 0.0, _R2)), "shoulder_r_y": ("right_shoulder", (-_R2, 0.0, -_R2)),
+    "shoulder_r_z": ("right_shoulder", (0.0, -1.0, 0.0)), "elbow_r": ("right_elbow", (-_R2, 0.0, _R2)),
+    "shoulder_l_x": ("left_shoulder", (-_R2, 0.0, -_R2)), "shoulder_l_y": ("left_shoulder", (_R2, 0.0, -_R2)),
+    "shoulder_l_z": ("left_shoulder", (0.0, -1.0, 0.0)), "elbow_l": ("left_elbow", (-_R2, 0.0, -_R2)),
+    "neck_x": ("head", (1.0, 0.0, 0.0)), "neck_y": ("head", (0.0, 0.0, 1.0)), "neck_z": ("head", (0.0, -1.0, 0.0)),
+}
+MIN_AXIS_COS = 0.7      # a rig's DoF stands for a reference DoF if their world axes are this close (|cos|)
+
+
+def _pose_bodies(spec) -> dict:
+    """Role name -> body for REFERENCE_POSE_DOFS: right_shoulder, head, right_elbow (the body after
+    the right shoulder on the way to the right hand) and the left ones as the bodies nearest to the
+    right ones mirrored (x -> -x) at rest."""
+    from ..util.geometry import forward_kinematics
+
+    xpos, _ = forward_kinematics(spec.bodies)
+    index = {b.name: i for i, b in enumerate(spec.bodies)}
+    parent = {b.name: b.parent for b in spec.bodies}
+    r = spec.roles
+    path, cur = [], r.right_hand
+    while cur is not None and cur != r.right_shoulder:
+        path.append(cur)
+        cur = parent[cur]
+    out = {"right_shoulder": r.right_shoulder, "head": r.head}
+    if cur == r.right_shoulder and path:
+        out["right_elbow"] = path[-1]
+    for right, left in (("right_shoulder", "left_shoulder"), ("right_elbow", "left_elbow")):
+        if right in out:
+            mirror = xpos[index[out[right]]] * np.array([-1.0, 1.0, 1.0])
+            dist = np.linalg.norm(xpos - mirror, axis=1)
+            out[left] = spec.bodies[int(np.argmin(dist))].name
+    return out
+
+
+def resolve_target_pose(spec, target_pose: dict) -> dict:
+    """A task's target pose (DoF name -> angle, rad) in the rig's own DoF names. Names the rig has
+    are kept; a name of the default humanoid's (REFERENCE_POSE_DOFS) that the rig lacks is given to
+    the DoF of the same body (by role) whose rest world axis is within MIN_AXIS_COS of the
+    reference axis, with the angle's sign following the axes' (so "arms lowered" lowers the arms
+    of a Rigify or Mixamo rig too); other names are ignored, as before. On the default humanoid
+    every name is its own: the pose is ``target_pose`` unchanged."""
+    names = set(spec.dof_names)
+    if all(k in names for k in target_pose):
+        return dict(target_pose)
+    from ..util.geometry import forward_kinematics, quat_to_mat
+
+    _, xquat = forward_kinematics(spec.bodies)
+    rot = {b.name: quat_to_mat(q) for b, q in zip(spec.bodies, xquat)}
+    by_name = {b.name: b for b in spec.bodies}
+    bodies = _pose_bodies(spec)
+    out = {k: v for k, v in target_pose.items() if k in names}
+    for name, value in target_pose.items():
+        if name in names or name not in REFERENCE_POSE_DOFS:
+            continue
+        part, axis = REFERENCE_POSE_DOFS[name]
+        body = by_name.get(bodies.get(part, ""))
+        if body is None or not body.dofs:
+            continue
+        cos = [float(np.dot(rot[body.name] @ np.asarray(d.axis, float), axis)) for d in body.dofs]
+        j = int(np.argmax(np.abs(cos)))
+        dof = body.dofs[j].name
+        if abs(cos[j]) >= MIN_AXIS_COS and dof not in out:
+            out[dof] = value if cos[j] > 0 else -value
+    return out
+
+
 def match_dofs(spec, patterns) -> list:
     """DoF names matching ``patterns`` (fnmatch on names, or @groups; a leading ! removes
     what it matches), in model order."""
@@ -253,22 +324,50 @@ def fitness_max(task: TaskSettings) -> float:
 # ---------------------------------------------------------------- the rig's size
 REFERENCE_ARM_M = 0.66       # the default humanoid: right shoulder to the hand site at rest (m)
 REFERENCE_MASS_KG = 70.0     # the default humanoid's total mass
+REFERENCE_HEAD_M = 1.45      # the default humanoid's head (body origin) above the floor at rest (m)
+REFERENCE_DOFS = 31          # the default humanoid's DoFs
+
+
+def size_of(head_height: float) -> float:
+    """A rig's size: its head's rest height above the floor / REFERENCE_HEAD_M, rounded to 4
+    decimals (exactly 1 for the default humanoid, whose head is at 1.4500000000000002 m)."""
+    return round(float(head_height) / REFERENCE_HEAD_M, 4)
 
 
 @dataclass(frozen=True)
 class TaskScale:
     """How a rig's episodes scale the task's numbers, which are the default humanoid's: reach
-    distances (targets relative to the shoulder) by arm length, push forces by total mass."""
+    distances (targets relative to the shoulder) by arm length, push forces by total mass, the
+    fall thresholds and the COM and feet error scales by the rig's size (head height), and the
+    error scales summed over joints (rest pose, torque) by the number of DoFs."""
 
     reach: float = 1.0
     push: float = 1.0
+    size: float = 1.0
+    dofs: float = 1.0
+
+    def task(self, task: "TaskSettings") -> "TaskSettings":
+        """``task`` for this rig: fall_head_drop and max_com_error x size (a lean, not a distance,
+        is a fall), the com and feet scales (squared distances) x size^2, rest_pose(_end) (summed
+        squared angles) x dofs, torque (summed squared torques) x dofs x (push x size)^2. Every
+        factor 1 (the default humanoid) leaves every number as it is."""
+        if self == TaskScale():
+            return task
+        scales = dict(task.scales)
+        factor = {"com": self.size ** 2, "feet": self.size ** 2, "rest_pose": self.dofs, "rest_pose_end": self.dofs,
+                  "torque": self.dofs * (self.push * self.size) ** 2}
+        for k in scales:
+            scales[k] = scales[k] * factor.get(k, 1.0)
+        return replace(task, scales=scales, fall_head_drop=task.fall_head_drop * self.size,
+                       max_com_error=None if task.max_com_error is None else task.max_com_error * self.size)
 
 
-def task_scale(spec) -> TaskScale:
-    """The rig's TaskScale: arm length (right shoulder to hand site at rest) / REFERENCE_ARM_M and
-    total mass / REFERENCE_MASS_KG, rounded to 4 decimals (so the default humanoid's are exactly 1
-    and its episodes are bit for bit what they were, and the last bits of a float sum on another
-    CPU cannot change a rig's episodes)."""
+def task_scale(spec, head_height: float) -> TaskScale:
+    """The rig's TaskScale: arm length (right shoulder to hand site at rest) / REFERENCE_ARM_M,
+    total mass / REFERENCE_MASS_KG, ``size_of(head_height)`` (the head body's rest height above
+    the floor, m, as the compiled model has it) and DoFs / REFERENCE_DOFS, rounded to 4 decimals
+    (so the default humanoid's are exactly 1 and its episodes are bit for bit what they were, and
+    the last bits of a float sum on another CPU cannot change a rig's episodes)."""
     from ..util.geometry import forward_kinematics, quat_to_mat
 
     xpos, xquat = forward_kinematics(spec.bodies)
@@ -276,7 +375,8 @@ def task_scale(spec) -> TaskScale:
     h = index[spec.roles.right_hand]
     hand = xpos[h] + quat_to_mat(xquat[h]) @ np.asarray(spec.hand_site, float)
     arm = float(np.linalg.norm(hand - xpos[index[spec.roles.right_shoulder]]))
-    return TaskScale(reach=round(arm / REFERENCE_ARM_M, 4), push=round(spec.total_mass / REFERENCE_MASS_KG, 4))
+    return TaskScale(reach=round(arm / REFERENCE_ARM_M, 4), push=round(spec.total_mass / REFERENCE_MASS_KG, 4),
+                     size=size_of(head_height), dofs=round(len(spec.dof_names) / REFERENCE_DOFS, 4))
 
 
 # ---------------------------------------------------------------- schedules

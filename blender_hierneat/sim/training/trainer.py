@@ -14,6 +14,7 @@ a resume. A JSON checkpoint is written atomically after every generation.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import os
@@ -34,11 +35,11 @@ from .events import EventLog, JobReporter
 from ..physics.layout import make_layout
 from ..physics.mjcf import SimSettings, build_mjcf, compile_model
 from ..neat.evolution import Evolution
-from ..neat.genome import ControllerError, make_neat_config
+from ..neat.genome import ControllerError, NeatSettings, make_neat_config
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigSpec
 from ..util.jsonio import atomic_write_text, is_int, load_json_file, strict_json_loads
-from ..physics.tasks import TaskSettings, fitness_max, make_schedule, match_dofs
+from ..physics.tasks import REFERENCE_DOFS, TaskSettings, fitness_max, make_schedule, match_dofs
 from .settings import MAX_SEED, MODULE_NEAT, TRAINING_NEAT, SettingsError, TrainSettings  # noqa: F401 (API)
 from .settings import settings_differences
 
@@ -50,6 +51,34 @@ def derive_seed(*parts) -> int:
     """A 31-bit seed from the run seed and names/numbers (stable across platforms)."""
     h = hashlib.sha256(json.dumps([str(p) for p in parts]).encode()).digest()
     return int.from_bytes(h[:4], "little") & MAX_SEED
+
+
+def neat_for_rig(neat: NeatSettings, layout) -> NeatSettings:
+    """The NEAT settings of a module scaled to the rig's layout, so that a rig with more joints gets
+    as many random changes per genome as the default humanoid, not more:
+
+    - the ``partial_*`` fraction of initial connections x (the default humanoid's input-output pairs
+      / this layout's): the same expected number of random initial connections (on a 54-DoF rig
+      ~2.7x as many made the frozen posing module's random feedback cost 27 points of standing
+      survival under pushes; measured, see docs/bench_rigs.json);
+    - the per-gene rates (``weight_mutate_rate``, ``weight_replace_rate``, ``enabled_mutate_rate``)
+      x REFERENCE_DOFS / DoFs: the same expected number of mutated connections per offspring.
+
+    (The NEAT rates of TrainSettings are tuned for the default humanoid's layout.) A rig with its
+    REFERENCE_DOFS DoFs gets ``neat`` itself (every factor exactly 1), so
+    its training is bit for bit what it was."""
+    dofs = layout.n_outputs
+    ref = make_layout([f"d{i}" for i in range(REFERENCE_DOFS)])
+    if dofs == REFERENCE_DOFS and layout.n_inputs == ref.n_inputs:
+        return neat
+    pairs = ref.n_inputs * ref.n_outputs / float(layout.n_inputs * layout.n_outputs)
+    per_gene = REFERENCE_DOFS / float(dofs)
+    changes = {name: min(1.0, getattr(neat, name) * per_gene)
+               for name in ("weight_mutate_rate", "weight_replace_rate", "enabled_mutate_rate")}
+    conn = neat.initial_connection.split()
+    if conn[0].startswith("partial") and len(conn) == 2:
+        changes["initial_connection"] = f"{conn[0]} {min(1.0, float(conn[1]) * pairs):.6g}"
+    return dataclasses.replace(neat, **changes)
 
 
 def seed_pairs(spec: RigSpec, layout, task: TaskSettings, allowed_inputs: Sequence[str]) -> list[tuple[int, int]]:
@@ -143,6 +172,10 @@ class Trainer:
             self.final_pool = [copy.deepcopy(g) for g in ranked[: self.settings.final_candidates]]
         return fitness
 
+    def neat_settings(self, stage: Optional[str] = None) -> NeatSettings:
+        """The settings' NEAT settings of a stage, scaled to this rig (see neat_for_rig)."""
+        return neat_for_rig(self.settings.neat_settings(stage), self.layout)
+
     # ------------------------------------------------------------ run
     def run(self) -> Controller:
         s = self.settings
@@ -156,7 +189,7 @@ class Trainer:
             task = s.stage_task(stage)
             fmax = fitness_max(task)
             if self.evolution is None:
-                config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, s.neat_settings(stage))
+                config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings(stage))
                 self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
                 if s.seed_connections:
                     add_seed_connections(self.evolution,
@@ -287,7 +320,7 @@ class Trainer:
         if history:
             history[-1] = {**history[-1], "validation": float(scores[i])}
         return Module(name=stage, task=task, genome=cands[i], inputs=task_inputs(self.layout, task.name),
-                      neat=s.neat_settings(stage), history=history)
+                      neat=self.neat_settings(stage), history=history)
 
     def controller(self, partial: bool = False) -> Controller:
         """The controller of the frozen modules (plus, if partial, the current best genome)."""
@@ -296,7 +329,7 @@ class Trainer:
             stage, _ = self.settings.stages()[self.stage_index]
             task = self.settings.stage_task(stage)
             modules.append(Module(name=stage, task=task, genome=self.evolution.best_genome,
-                                  inputs=task_inputs(self.layout, task.name), neat=self.settings.neat_settings(stage),
+                                  inputs=task_inputs(self.layout, task.name), neat=self.neat_settings(stage),
                                   history=list(self.history)))
         return Controller(spec=self.spec, sim=self.sim, layout=self.layout, modules=modules, seed=self.settings.seed,
                           baseline=self.settings.baseline, mjcf_sha256=mjcf_hash(self.xml),
@@ -304,7 +337,7 @@ class Trainer:
 
     # ------------------------------------------------------------ checkpoints
     def checkpoint_dict(self) -> dict:
-        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.settings.neat_settings())
+        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings())
         return {
             "format": CHECKPOINT_FORMAT,
             "settings": self.settings.to_dict(),
@@ -376,7 +409,7 @@ class Trainer:
         settings = self.settings
         for m in d["frozen"]:
             task = TaskSettings.from_dict(m["task"])
-            neat_settings = settings.neat_settings(m["name"])
+            neat_settings = self.neat_settings(m["name"])
             config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, neat_settings)
             self.frozen.append(Module(name=m["name"], task=task, genome=genome_from_dict(m["genome"], config),
                                       inputs=m["inputs"], neat=neat_settings, history=m.get("history", [])))
@@ -386,10 +419,10 @@ class Trainer:
             raise ValueError(f"stage_index {stage_index!r} does not fit its {len(self.frozen)} frozen module(s)")
         self.stage_index = stage_index
         self.history = list(d.get("history", []))
-        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, settings.neat_settings())
+        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings())
         if d.get("evolution") is not None:
             stage = settings.stages()[self.stage_index][0]
-            config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, settings.neat_settings(stage))
+            config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings(stage))
             self.evolution = Evolution.from_dict(d["evolution"], config)
         self.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
 

@@ -155,8 +155,9 @@ def _bench_controller(bpy, obj, args) -> list:
     for target in (empty, follower):
         pb.reach_target = target
         longest, method, wall = _worker_bake_main_thread(bpy, pb)
-        lines.append(f"hierneat.bake in the worker, target {target.name!r} ({method}): main thread at most "
-                     + ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in longest.items())
+        lines.append(f"hierneat.bake in the worker, target {target.name!r} ({method}): longest main-thread call "
+                     "per phase, wall (its CPU time, which the load does not inflate): "
+                     + ", ".join(f"{k} {w * 1000:.0f} ({c * 1000:.0f}) ms" for k, (w, c) in longest.items())
                      + f"; {wall:.1f} s to the keys")
     lines.append(f"same run: the constrained target through frame_set in one call (before): "
                  f"{all_at_once * 1000:.0f} ms for {len(frames)} frames")
@@ -170,18 +171,21 @@ def _worker_bake_main_thread(bpy, pb) -> tuple:
     from blender_hierneat.ops import playback as playback_mod
 
     playback_mod._CONTROLLERS.clear()               # read in the thread, as on the first bake
-    longest: dict = {}
-    t_start = time.perf_counter()
+    longest: dict = {}                              # phase -> (wall s, main-thread CPU s) of its longest call
+
+    def record(phase, wall, cpu):
+        w, c = longest.get(phase, (0.0, 0.0))
+        longest[phase] = (max(w, wall), max(c, cpu))
+
+    t_start, c_start = time.perf_counter(), time.thread_time()
     bpy.ops.hierneat.bake(worker="WORKER")
-    longest["operator"] = time.perf_counter() - t_start
+    record("operator", time.perf_counter() - t_start, time.thread_time() - c_start)
     p = baking._pending
     while baking.running():
         phase = p.phase
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         baking._tick()
-        d = time.perf_counter() - t0
-        phase = "key" if not baking.running() else phase
-        longest[phase] = max(longest.get(phase, 0.0), d)
+        record("key" if not baking.running() else phase, time.perf_counter() - t0, time.thread_time() - c0)
         time.sleep(baking.POLL_SECONDS)
     state = bpy.context.window_manager.hierneat_bake
     if state.state != "DONE":

@@ -50,8 +50,8 @@ class HIERNEAT_PG_bake(bpy.types.PropertyGroup):
 
     state: EnumProperty(name="State", items=STATES, default="IDLE")
     progress: FloatProperty(name="Progress", subtype="FACTOR", min=0.0, max=1.0)
-    percent: IntProperty(name="Progress", subtype="PERCENTAGE", min=0, max=100, description="Simulated so far",
-                         get=lambda self: int(round(100 * self.progress)))    # Blender < 4.0 draws this bar
+    # Blender < 4.0 draws this as the bar (a read-only one would be greyed out); the timer sets it
+    percent: IntProperty(name="Progress", subtype="PERCENTAGE", min=0, max=100, description="Simulated so far")
     message: StringProperty(name="Message")
 
 
@@ -273,6 +273,7 @@ def _tick() -> Optional[float]:
             deps.report(level, message)
     except Exception:
         traceback.print_exc()
+    state.percent = int(round(100 * state.progress))
     if _pending is None or abs(state.progress - before[0]) >= 0.01 or state.message != before[1]:
         from .training import redraw_sidebars     # a redraw costs a window composite: only when it changed
 

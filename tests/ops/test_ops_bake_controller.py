@@ -189,6 +189,7 @@ def test_bake_in_the_worker_returns_at_once_and_keys_what_this_process_would(con
     assert not bpy.ops.hierneat.bake.poll()                         # one bake at a time
     state = _follow_bake()
     assert state.state == "DONE", state.message
+    assert state.percent == 100                                     # Blender 3.4's bar: a percentage
     assert "baked 90 frames of 16 bones" in state.message and "push" in state.message
     assert pending.sampler.method == "fcurves"                      # keyed Empty: no frame_set per frame
     a, b = Trajectory.load(str(here)), Trajectory.load(str(there))

@@ -183,7 +183,6 @@ def test_a_running_bake_shows_its_bar_its_phase_and_cancel_then_its_outcome_whol
     assert baking.draw_bake(RecordingLayout(log), bpy.context) is True
     assert ("label", "sampling target: 40%") in log and ("operator", "hierneat.bake_cancel") in log
     assert ("progress", "Baking 40%") in log or ("prop", "percent") in log      # Blender 4.0+ / 3.4
-    assert state.percent == 40                                    # 3.4's bar reads "40 %", not "0.40"
     state.state = "FAILED"
     state.message = ("bake failed: armature 'Armature' has no bone(s) pelvis, thigh_l that the controller "
                      "(trained on rig 'humanoid16') drives (2 of its 16 bones are missing: another rig?)")

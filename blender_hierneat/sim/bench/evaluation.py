@@ -30,6 +30,7 @@ from ..neat.genome import NeatSettings, make_neat_config
 from ..neat.network import compile_networks
 from ..rig.spec import RigSpec
 from ..physics.tasks import default_task, make_schedule
+from .raw import initial_state
 
 _WORKER = {}
 
@@ -110,12 +111,7 @@ def run_bench(spec: RigSpec, *, population: int = 150, seconds: float = 5.0, rep
 
     ours_eval()  # warm the batch
 
-    d0 = mujoco.MjData(cm.model)
-    mujoco.mj_resetDataKeyframe(cm.model, d0, 0)
-    spec_state = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.empty(mujoco.mj_stateSize(cm.model, spec_state))
-    mujoco.mj_getState(cm.model, d0, state0, spec_state)
-    init = np.repeat(state0[None], population, axis=0)
+    init = np.repeat(initial_state(cm.model)[None], population, axis=0)
     ctrl = np.zeros((population, K * sub, cm.model.nu))
     datas = [mujoco.MjData(cm.model) for _ in range(nthread)]
     # interleaved, so that a noisy neighbour slows both alike

@@ -28,7 +28,8 @@ from ..physics.mjcf import LEGACY_SIM_SETTINGS, SimSettings, compile_model
 from ..rig.spec import RigSpec
 
 
-def _initial_state(model, cm):
+def initial_state(model) -> np.ndarray:
+    """The full physics state of ``model`` at its home keyframe (what ``mujoco.rollout`` starts from)."""
     import mujoco
 
     d = mujoco.MjData(model)
@@ -85,7 +86,7 @@ def run(spec: RigSpec, *, seconds: float = 5.0, nbatch: int = 150, threads: int 
     nthread = threads or os.cpu_count() or 1
     rng = np.random.default_rng(seed)
     ctrl = rng.uniform(cm.ctrl_lo, cm.ctrl_hi, size=(nbatch, 1, m.nu)) * 0.3
-    state0 = _initial_state(m, cm)
+    state0 = initial_state(m)
     results = {"model": spec.name, "nbody": len(spec.bodies), "nu": int(m.nu), "timestep": m.opt.timestep,
                "nbatch": nbatch, "nstep": nstep, "threads": nthread,
                "load_average_before": [round(v, 2) for v in os.getloadavg()]}

@@ -275,9 +275,7 @@ def _tick() -> Optional[float]:
         traceback.print_exc()
     state.percent = int(round(100 * state.progress))
     if _pending is None or abs(state.progress - before[0]) >= 0.01 or state.message != before[1]:
-        from .training import redraw_sidebars     # a redraw costs a window composite: only when it changed
-
-        redraw_sidebars()
+        deps.redraw_sidebars()          # a redraw costs a window composite: only when it changed
     jobs.forget_finished()
     return POLL_SECONDS if _pending is not None else None
 

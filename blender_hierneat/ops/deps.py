@@ -200,13 +200,24 @@ def _watch_install() -> Optional[float]:
     return None
 
 
-def _redraw_preferences() -> None:
+def redraw_regions(areas: tuple, regions: tuple) -> None:
+    """Redraw only these regions of these editors in every window (a redraw costs Blender a window
+    composite)."""
     for window in getattr(bpy.context.window_manager, "windows", []):
         for area in (window.screen.areas if window.screen else []):
-            if area.type in ("PREFERENCES", "VIEW_3D"):
+            if area.type in areas:
                 for region in area.regions:
-                    if region.type in ("WINDOW", "UI"):
+                    if region.type in regions:
                         region.tag_redraw()
+
+
+def redraw_sidebars() -> None:
+    """Redraw the 3D viewports' sidebar regions only (where the panel is), not the viewports."""
+    redraw_regions(("VIEW_3D",), ("UI",))
+
+
+def _redraw_preferences() -> None:
+    redraw_regions(("PREFERENCES", "VIEW_3D"), ("WINDOW", "UI"))
 
 
 # ------------------------------------------------------------------ reports that reach the user

@@ -189,18 +189,6 @@ def check_active_job(wm: Optional[bpy.types.WindowManager] = None) -> tuple[Opti
     return st, ({"ERROR"}, f"training failed: {st.message}")
 
 
-def redraw_sidebars() -> None:
-    """Redraw the 3D viewports' sidebar regions only (where the panel is), not the viewports."""
-    wm = bpy.context.window_manager
-    for window in getattr(wm, "windows", []):
-        screen = window.screen
-        for area in (screen.areas if screen else []):
-            if area.type == "VIEW_3D":
-                for region in area.regions:
-                    if region.type == "UI":
-                        region.tag_redraw()
-
-
 def _tick() -> Optional[float]:
     """The panel's timer: poll the job, report its outcome where the user sees it (status bar,
     Info log: :func:`.deps.report`; an operator called from here would keep its reports), redraw."""
@@ -222,7 +210,7 @@ def _tick() -> Optional[float]:
     now = time.monotonic()
     if changed or now - _last_redraw >= 1.0:
         _last_redraw = now
-        redraw_sidebars()
+        deps.redraw_sidebars()
     jobs.forget_finished()
     if _active is not None and (not _active.status.finished or preview.busy()):   # the last preview too
         return jobs.POLL_SECONDS
@@ -443,7 +431,7 @@ class HIERNEAT_OT_train_cancel(bpy.types.Operator):
         jobs.cancel_job(_active)
         state = context.window_manager.hierneat_job
         state.cancelling, state.message = True, CANCELLING_MESSAGE
-        redraw_sidebars()
+        deps.redraw_sidebars()
         deps.report("INFO", "cancelling training; the best controller so far is kept")
         return {"FINISHED"}
 

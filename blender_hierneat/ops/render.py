@@ -50,47 +50,14 @@ def _temporary_scene_setup(scene, arm, frames, size, target) -> Iterator[None]:
     lo, hi = _bounds(scene, arm, frames)
     lo[2] = min(lo[2], 0.0)
     made = []
-    saved = {"engine": scene.render.engine, "res": (scene.render.resolution_x, scene.render.resolution_y,
-                                                   scene.render.resolution_percentage),
-             "camera": scene.camera, "filepath": scene.render.filepath, "world": scene.world,
-             "format": scene.render.image_settings.file_format, "frame": scene.frame_current,
-             "transparent": scene.render.film_transparent}
+    saved = _render_state(scene)
     colors = {}
     try:
         w, h = size
-        center = (lo + hi) / 2
-        extent = hi - lo
-        cam_data = bpy.data.cameras.new("hierneat_render_camera")
-        cam_data.type = "ORTHO"
-        aspect = w / h
-        cam_data.ortho_scale = float(max(extent[2] * 1.25, max(extent[0], extent[1]) * 1.25 / aspect) *
-                                     max(1.0, aspect))
-        cam_data.clip_end = 100.0
-        cam = bpy.data.objects.new("hierneat_render_camera", cam_data)
-        direction = Vector((0.55, -1.0, 0.28)).normalized()     # front-right, a little above
-        cam.location = Vector(center.tolist()) + direction * 12.0
-        cam.rotation_euler = (-direction).to_track_quat("-Z", "Y").to_euler()
-        scene.collection.objects.link(cam)
-        made.append(cam)
-        half = float(max(extent[0], extent[1]) + 20.0)
-        cx, cy = float(center[0]), float(center[1])
-        me = bpy.data.meshes.new("hierneat_render_floor")
-        me.from_pydata([(cx - half, cy - half, 0), (cx + half, cy - half, 0), (cx + half, cy + half, 0),
-                        (cx - half, cy + half, 0)], [], [(0, 1, 2, 3)])
-        floor = bpy.data.objects.new("hierneat_render_floor", me)
-        floor.color = FLOOR
-        scene.collection.objects.link(floor)
-        made.append(floor)
+        cam = _add(scene, made, _camera(lo, hi, w / h))
+        _add(scene, made, _floor(lo, hi))
         if target is not None:
-            sm = bpy.data.meshes.new("hierneat_render_target")
-            verts, faces = _ico(0.04)
-            sm.from_pydata(verts, [], faces)
-            marker = bpy.data.objects.new("hierneat_render_target", sm)
-            marker.color = TARGET
-            con = marker.constraints.new("COPY_LOCATION")
-            con.target = target
-            scene.collection.objects.link(marker)
-            made.append(marker)
+            _add(scene, made, _target_marker(target))
         for o in character_objects(bpy.context, arm):
             if o.type == "MESH":
                 colors[o.name] = tuple(o.color)
@@ -107,27 +74,95 @@ def _temporary_scene_setup(scene, arm, frames, size, target) -> Iterator[None]:
         shading.show_shadows, shading.show_cavity = True, True
         yield
     finally:
-        for o in made:
-            data = o.data
-            bpy.data.objects.remove(o, do_unlink=True)
-            if isinstance(data, bpy.types.Camera):
-                bpy.data.cameras.remove(data)
-            elif isinstance(data, bpy.types.Mesh):
-                bpy.data.meshes.remove(data)
+        _remove(made)
         for name, c in colors.items():
             if name in bpy.data.objects:
                 bpy.data.objects[name].color = c
-        temp_world = scene.world
-        scene.world = saved["world"]
-        if temp_world is not None and temp_world is not saved["world"] and temp_world.users == 0:
-            bpy.data.worlds.remove(temp_world)
-        scene.render.engine = saved["engine"]
-        (scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage) = saved["res"]
-        scene.camera = saved["camera"]
-        scene.render.filepath = saved["filepath"]
-        scene.render.image_settings.file_format = saved["format"]
-        scene.render.film_transparent = saved["transparent"]
-        scene.frame_set(saved["frame"])
+        _restore_render_state(scene, saved)
+
+
+def _render_state(scene) -> dict:
+    """What the render setup changes in the scene, to restore afterwards."""
+    return {"engine": scene.render.engine, "res": (scene.render.resolution_x, scene.render.resolution_y,
+                                                  scene.render.resolution_percentage),
+            "camera": scene.camera, "filepath": scene.render.filepath, "world": scene.world,
+            "format": scene.render.image_settings.file_format, "frame": scene.frame_current,
+            "transparent": scene.render.film_transparent}
+
+
+def _restore_render_state(scene, saved: dict) -> None:
+    """Put back what :func:`_render_state` saved; the temporary world is removed if nothing else uses it."""
+    temp_world = scene.world
+    scene.world = saved["world"]
+    if temp_world is not None and temp_world is not saved["world"] and temp_world.users == 0:
+        bpy.data.worlds.remove(temp_world)
+    scene.render.engine = saved["engine"]
+    (scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage) = saved["res"]
+    scene.camera = saved["camera"]
+    scene.render.filepath = saved["filepath"]
+    scene.render.image_settings.file_format = saved["format"]
+    scene.render.film_transparent = saved["transparent"]
+    scene.frame_set(saved["frame"])
+
+
+def _add(scene, made: list, obj):
+    """Link a temporary object into the scene (and note it in ``made`` to remove it afterwards)."""
+    scene.collection.objects.link(obj)
+    made.append(obj)
+    return obj
+
+
+def _remove(made: list) -> None:
+    """Remove the temporary objects and their camera or mesh data."""
+    for o in made:
+        data = o.data
+        bpy.data.objects.remove(o, do_unlink=True)
+        if isinstance(data, bpy.types.Camera):
+            bpy.data.cameras.remove(data)
+        elif isinstance(data, bpy.types.Mesh):
+            bpy.data.meshes.remove(data)
+
+
+def _camera(lo: np.ndarray, hi: np.ndarray, aspect: float):
+    """An orthographic camera, front-right and a little above, framing the box lo..hi."""
+    center = (lo + hi) / 2
+    extent = hi - lo
+    cam_data = bpy.data.cameras.new("hierneat_render_camera")
+    cam_data.type = "ORTHO"
+    cam_data.ortho_scale = float(max(extent[2] * 1.25, max(extent[0], extent[1]) * 1.25 / aspect) *
+                                 max(1.0, aspect))
+    cam_data.clip_end = 100.0
+    cam = bpy.data.objects.new("hierneat_render_camera", cam_data)
+    direction = Vector((0.55, -1.0, 0.28)).normalized()     # front-right, a little above
+    cam.location = Vector(center.tolist()) + direction * 12.0
+    cam.rotation_euler = (-direction).to_track_quat("-Z", "Y").to_euler()
+    return cam
+
+
+def _floor(lo: np.ndarray, hi: np.ndarray):
+    """A floor square under the box lo..hi, 20 m wider on each side."""
+    center = (lo + hi) / 2
+    extent = hi - lo
+    half = float(max(extent[0], extent[1]) + 20.0)
+    cx, cy = float(center[0]), float(center[1])
+    me = bpy.data.meshes.new("hierneat_render_floor")
+    me.from_pydata([(cx - half, cy - half, 0), (cx + half, cy - half, 0), (cx + half, cy + half, 0),
+                    (cx - half, cy + half, 0)], [], [(0, 1, 2, 3)])
+    floor = bpy.data.objects.new("hierneat_render_floor", me)
+    floor.color = FLOOR
+    return floor
+
+
+def _target_marker(target):
+    """A small red ball that follows ``target`` (a Copy Location constraint)."""
+    sm = bpy.data.meshes.new("hierneat_render_target")
+    verts, faces = _ico(0.04)
+    sm.from_pydata(verts, [], faces)
+    marker = bpy.data.objects.new("hierneat_render_target", sm)
+    marker.color = TARGET
+    con = marker.constraints.new("COPY_LOCATION")
+    con.target = target
+    return marker
 
 
 def _ico(r: float):

@@ -29,13 +29,9 @@ import numpy as np
 from ..control.controller import Controller, build_network
 from ..control.playback import ZeroNet
 from ..physics.episodes import EpisodeRunner
-from ..physics.tasks import PushSettings, ReachSettings, default_task, make_schedule
+from ..physics.tasks import PushSettings, ReachSettings, make_schedule
 
 PD_ALONE = "pd_alone"
-
-
-def _task_of(ctl: Controller, name: str):
-    return next((m.task for m in ctl.modules if m.task.name == name), None) or default_task(name)
 
 
 def _network(ctl: Controller, variant, copies: int):
@@ -55,7 +51,7 @@ def push_survival(ctl: Controller, *, forces: Sequence[float], durations: Sequen
     (same push directions and times at every point; only the magnitude and length change)."""
     hz = ctl.sim.control_hz
     runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=workers)
-    standing = _task_of(ctl, "standing")
+    standing = ctl.task("standing")
     points = list(itertools.product(forces, durations))
     schedules = []
     for force, dur in points:
@@ -86,7 +82,7 @@ def reach_map(ctl: Controller, *, distances: Sequence[float], azimuths: Sequence
     cycles' ends), "fell"}]}``."""
     hz = ctl.sim.control_hz
     runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=workers)
-    reaching = _task_of(ctl, "reaching")
+    reaching = ctl.task("reaching")
     trained = reaching.reach or ReachSettings()
     seconds = trained.first_phase_seconds + cycles * (trained.reach_seconds + trained.return_seconds)
     grid = list(itertools.product(distances, azimuths, elevations))

@@ -23,7 +23,7 @@ from ..neat.network import compile_networks
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigError, RigSpec
 from ..util.jsonio import atomic_write_text, check_format, is_int, load_json_file, strict_json_loads
-from ..physics.tasks import TASKS, TaskSettings
+from ..physics.tasks import TASKS, TaskSettings, default_task
 
 CONTROLLER_FORMAT = "hierneat-controller/1"
 MAX_CONTROLLER_BYTES = 256 * 1024 * 1024
@@ -70,6 +70,10 @@ class Controller:
     # ------------------------------------------------------------ network
     def neat_config(self, neat_settings: Optional[NeatSettings] = None):
         return make_neat_config(self.layout.n_inputs, self.layout.n_outputs, neat_settings or NeatSettings())
+
+    def task(self, name: str) -> TaskSettings:
+        """The task settings of the (first) module trained on task ``name``, else that task's defaults."""
+        return next((m.task for m in self.modules if m.task.name == name), None) or default_task(name)
 
     def module_names(self) -> list[str]:
         return [m.name for m in self.modules]

@@ -14,7 +14,7 @@ import numpy as np
 
 from .controller import Controller, build_network
 from ..physics.episodes import FAIL_FELL, FAIL_NAMES, EpisodeRunner
-from ..physics.tasks import Push, PushSettings, ReachSettings, default_task, make_schedule
+from ..physics.tasks import Push, PushSettings, ReachSettings, make_schedule
 from .trajectory import resample, trajectory_from_states
 
 
@@ -128,16 +128,10 @@ def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = N
     out: dict = {"trials": trials, "seed": seed, "modules": list(enabled) if enabled is not None else ctl.module_names()}
     seeds = [seed + 1000 * i for i in range(trials)]
 
-    def task_of(name):
-        for m in ctl.modules:
-            if m.task.name == name:
-                return m.task
-        return default_task(name)
-
-    out.update(posing_figures(runner, net, task_of("posing"), seeds))
-    out.update(standing_figures(runner, net, task_of("standing"), [s + 1 for s in seeds],
+    out.update(posing_figures(runner, net, ctl.task("posing"), seeds))
+    out.update(standing_figures(runner, net, ctl.task("standing"), [s + 1 for s in seeds],
                                 seconds=standing_seconds, pd_baseline=include_pd_baseline))
-    out.update(reaching_figures(runner, net, task_of("reaching"), [s + 2 for s in seeds], cycles=reach_cycles))
+    out.update(reaching_figures(runner, net, ctl.task("reaching"), [s + 2 for s in seeds], cycles=reach_cycles))
     return out
 
 
@@ -211,7 +205,7 @@ class PlaybackRequest:
         """(module flags, task, schedule) of this request on ``ctl``: the reaching task's settings
         (the controller's, else the default) with pushes and the reach FSM on or off."""
         flags = ctl.enabled_flags(self.modules)
-        base = next((m.task for m in ctl.modules if m.task.name == "reaching"), None) or default_task("reaching")
+        base = ctl.task("reaching")
         task = replace(base, pushes=(self.push_settings or PushSettings()) if self.pushes else None,
                        reach=(base.reach or ReachSettings()) if self.reach else None)
         sched = make_schedule(task, ctl.sim.control_hz, self.seed, seconds=self.seconds)

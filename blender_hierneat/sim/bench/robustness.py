@@ -26,8 +26,8 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..control.controller import Controller, build_network
-from ..control.playback import ZeroNet
+from ..control.controller import Controller
+from ..control.playback import ZeroNet, controller_network
 from ..physics.episodes import EpisodeRunner
 from ..physics.tasks import PushSettings, ReachSettings, make_schedule
 
@@ -38,7 +38,7 @@ def _network(ctl: Controller, variant, copies: int):
     """``variant``: None (all modules), a list of module names, or PD_ALONE."""
     if variant == PD_ALONE:
         return ZeroNet(ctl.layout.n_outputs)
-    return build_network(ctl.layout, ctl.modules, enabled=ctl.enabled_flags(variant), copies=copies)
+    return controller_network(ctl, variant, copies=copies)
 
 
 def push_survival(ctl: Controller, *, forces: Sequence[float], durations: Sequence[float],

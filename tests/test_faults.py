@@ -111,9 +111,9 @@ def test_job_folder_deleted_while_training(tmp_path, settings_file):
     _poll(job, lambda s: s.generation >= 1)
     while os.path.exists(job.folder):                     # as a file manager would (the worker may be mid-write)
         shutil.rmtree(job.folder, ignore_errors=True)
-    t0 = time.monotonic()
     st = _poll(job, lambda s: s.finished, timeout=60)
-    assert time.monotonic() - t0 < 30
+    # it stopped itself (exit code 1 from the failed write), not killed after jobs.CANCEL_GRACE_SECONDS
+    assert job.process.returncode != -signal.SIGKILL
     assert st.state == jobs.FAILED
     assert st.message.startswith(f"the job folder {job.folder} was deleted while training: the worker stopped")
     assert job.process.returncode not in (0, None)

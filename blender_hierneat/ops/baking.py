@@ -28,6 +28,7 @@ import traceback
 from typing import Optional
 
 import bpy
+from bpy.app.handlers import persistent
 from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from ..sim.control.trajectory import TrajectoryError
@@ -72,6 +73,7 @@ class _Pending:
         self.timing = None             # (frame_start, fps, seconds, steps)
         self.job: Optional[jobs.PlayJob] = None
         self.keyer = None              # the bake_steps generator writing the keys, a few F-curves a tick
+        self.frame_range = (1, 1, 24.0)  # (first, last frame, fps) when Bake was clicked
         self.thread: Optional[threading.Thread] = None
         self.trajectory = None
         self.error: Optional[BaseException] = None
@@ -120,6 +122,7 @@ def start(context: bpy.types.Context, arm: bpy.types.Object, controller: str, re
         raise OSError("no Python interpreter found for the bake worker; set one in the add-on preferences")
     p = _Pending(scene.name, arm.name, controller, request, target.name if target is not None else "",
                  save_trajectory, interpreter)
+    p.frame_range = (scene.frame_start, scene.frame_end, playback.scene_fps(scene))   # as it was clicked
 
     def load():
         p.ctl = playback.load_controller(controller)
@@ -154,7 +157,7 @@ def _loaded(p: _Pending, state) -> None:
     if p.target and target is None:
         raise ValueError(f"the reach target {p.target!r} is gone")
     p.describe = playback.describe_request(ctl, p.request, target)
-    p.timing = playback.scene_timing(scene, ctl)
+    p.timing = playback.scene_timing(scene, ctl, *p.frame_range)
     frame_start, fps, _, steps = p.timing
     if p.request.reach and target is not None:
         p.at, frames = playback.target_frames(frame_start, fps, steps, ctl.sim.control_hz)
@@ -169,7 +172,9 @@ def _sampled(p: _Pending, state) -> None:
 
     scene, arm = _objects(p)
     positions = playback.positions_at(p.at, p.sampler.frames, p.sampler.positions) if p.sampler else None
-    p.full_request = playback.scene_request(scene, arm, p.ctl, p.request, target_positions=positions)
+    p.full_request = playback.scene_request(scene, arm, p.ctl, p.request, target_positions=positions,
+                                            frame_start=p.frame_range[0], frame_end=p.frame_range[1],
+                                            fps=p.frame_range[2])
     folder = tempfile.mkdtemp(prefix="hierneat_bake_")
     p.job = jobs.start_play_job(folder, p.controller, p.full_request, p.interpreter)
     p.phase = "simulate"
@@ -184,19 +189,21 @@ def _key_some(p: _Pending, st: jobs.PlayStatus) -> Optional[tuple]:
     from . import bake as bake_mod
 
     scene, arm = _objects(p)
-    if p.keyer is None:
+    first, last, fps = p.frame_range
+    if p.keyer is None:                            # new, or restarted after an undo (_on_undo)
         p.phase = "key"
-        p.keyer = bake_mod.bake_steps(arm, p.trajectory, scene=scene)
+        p.keyer = bake_mod.bake_steps(arm, p.trajectory, frame_start=first, frame_end=last, fps=fps, scene=scene)
     t0 = time.monotonic()
-    while time.monotonic() - t0 < KEY_BUDGET_S:
+    while True:                                    # at least one F-curve a tick
         try:
             next(p.keyer)
         except StopIteration as done:
             action, traj = done.value, p.trajectory
-            frames, _ = bake_mod.sample_frames(traj, scene.frame_start, scene.frame_end, bake_mod.scene_fps(scene))
+            frames, _ = bake_mod.sample_frames(traj, first, last, fps)
             return "INFO", (f"baked {len(frames)} frames of {len(traj.bodies)} bones into {action.name!r} "
                             f"({p.describe}: {st.summary.get('description', '')})")
-    return None
+        if time.monotonic() - t0 >= KEY_BUDGET_S:
+            return None
 
 
 def _advance(p: _Pending, state) -> Optional[tuple]:
@@ -342,6 +349,15 @@ def _stop() -> None:
     _pending = None
 
 
+@persistent
+def _on_undo(*_args) -> None:
+    """An undo or redo replaces Blender's objects: the key writer (it holds the armature and its
+    F-curves) starts again on the next tick (the target sampler holds only names)."""
+    if _pending is not None:
+        _pending.keyer = None
+
+
+_UNDO_HANDLERS = ("undo_pre", "redo_pre")
 CLASSES = (HIERNEAT_PG_bake, HIERNEAT_OT_bake_cancel)
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
 
@@ -349,10 +365,18 @@ _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLAS
 def register() -> None:
     _register_classes()
     bpy.types.WindowManager.hierneat_bake = bpy.props.PointerProperty(type=HIERNEAT_PG_bake)
+    for name in _UNDO_HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if _on_undo not in handlers:
+            handlers.append(_on_undo)
 
 
 def unregister() -> None:
     _stop()
+    for name in _UNDO_HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        while _on_undo in handlers:
+            handlers.remove(_on_undo)
     if bpy.app.timers.is_registered(_tick):
         bpy.app.timers.unregister(_tick)
     del bpy.types.WindowManager.hierneat_bake

@@ -163,15 +163,16 @@ class TargetSampler:
     A static object is read once; one moved only by F-curves (its own and its parents') is
     computed from them (:func:`fcurve_world_matrices`, no frame change); anything else
     (constraints, drivers, NLA, bone parents) is sampled with ``frame_set`` (so everything counts),
-    a few frames a step, the scene's current frame restored after each step."""
+    a few frames a step, the scene's current frame restored after each step. Between steps it
+    holds names, not Blender objects (an undo in between invalidates those)."""
 
     def __init__(self, scene: bpy.types.Scene, obj: bpy.types.Object, frames: np.ndarray):
-        self.scene, self.obj = scene, obj
+        self.scene_name, self.obj_name = scene.name, obj.name
         self.frames = np.asarray(frames)
         self.positions = np.empty((len(self.frames), 3))
         self.done_count = 0
         self.method = "frame_set"
-        if self.scene.render.frame_map_old != self.scene.render.frame_map_new:
+        if scene.render.frame_map_old != scene.render.frame_map_new:
             return                                     # time remapping: the evaluated time is not the frame
         if not _animated(obj):
             self.positions[:] = np.array(obj.matrix_world.translation, dtype=np.float64)
@@ -197,12 +198,15 @@ class TargetSampler:
 
         if self.done:
             return True
-        scene, t0 = self.scene, time.monotonic()
+        scene, obj = bpy.data.scenes.get(self.scene_name), bpy.data.objects.get(self.obj_name)
+        if scene is None or obj is None:
+            raise ValueError(f"the reach target {self.obj_name!r} or the scene {self.scene_name!r} is gone")
+        t0 = time.monotonic()
         current, sub = scene.frame_current, scene.frame_subframe
         try:
             while not self.done:
                 scene.frame_set(int(self.frames[self.done_count]))
-                self.positions[self.done_count] = self.obj.matrix_world.translation
+                self.positions[self.done_count] = obj.matrix_world.translation
                 self.done_count += 1
                 if time.monotonic() - t0 >= budget_s:
                     break

@@ -393,3 +393,49 @@ def test_a_constrained_target_is_sampled_with_frame_set_a_few_frames_a_step():
     assert steps == len(frames) - 1
     expected = _frame_set_matrices(scene, leader, frames)[:, :3, 3]
     assert np.abs(sampler.positions - expected).max() < 1e-6
+
+
+def test_an_undo_while_the_keys_are_written_restarts_the_keying(controller, monkeypatch):
+    """Blender's objects are replaced by an undo: the key writer starts over on the next tick, the
+    half-keyed action is dropped, and the keys are the whole bake's; a frame range changed after
+    the click does not change what is baked."""
+    from blender_hierneat.ops import baking
+
+    arm, scene = _scene(frames=(1, 40))
+    _activate(arm)
+    scene.hierneat.playback.controller_path = controller
+    assert bpy.ops.hierneat.bake(worker="HERE") == {"FINISHED"}
+    keys_here = _poses(arm, scene)
+    monkeypatch.setattr(baking, "KEY_BUDGET_S", 0.0)                  # one F-curve a tick
+    assert bpy.ops.hierneat.bake(worker="WORKER") == {"FINISHED"}
+    scene.frame_end = 80                                               # after the click: not baked
+    pending = baking._pending
+    import time
+
+    deadline = time.monotonic() + 120
+    while pending.keyer is None and baking.running() and time.monotonic() < deadline:
+        baking._tick()
+        time.sleep(0.02)
+    assert pending.keyer is not None and baking.running()             # keying, not done
+    baking._on_undo()
+    assert pending.keyer is None
+    state = _follow_bake()
+    assert state.state == "DONE" and "baked 40 frames" in state.message, state.message
+    assert len([a for a in bpy.data.actions if a.get("hierneat_baked")]) == 1
+    scene.frame_end = 40
+    assert np.allclose(_poses(arm, scene), keys_here, atol=1e-5)
+
+
+def test_a_target_removed_while_it_is_sampled_is_named_not_a_crash():
+    scene = bpy.context.scene
+    leader = bpy.data.objects.new("Leader", None)
+    follower = bpy.data.objects.new("Follower", None)
+    for o in (leader, follower):
+        scene.collection.objects.link(o)
+    _keyed(leader, "location", [(1, (0.0, 0.0, 1.0)), (30, (0.6, -0.3, 1.4))])
+    follower.constraints.new("COPY_LOCATION").target = leader
+    sampler = playback_mod.TargetSampler(scene, follower, np.arange(1, 31))
+    assert sampler.step(budget_s=0.0) is False
+    bpy.data.objects.remove(follower)
+    with pytest.raises(ValueError, match="the reach target 'Follower' or the scene .* is gone"):
+        sampler.step()

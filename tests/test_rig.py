@@ -185,3 +185,21 @@ def test_sim_imports_without_bpy():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "ok"
+
+
+def test_capsule_ignores_flesh_far_from_the_bone():
+    """A thigh skinned with the buttock's vertices (automatic weights): the capsule fits the thigh,
+    not the buttock; a plain limb keeps every vertex."""
+    from blender_hierneat.sim.rig.build import trim_flesh
+
+    rng = np.random.default_rng(3)
+    a = rng.uniform(0, 2 * math.pi, 800)
+    y = rng.uniform(0.0, 0.5, 800)
+    limb = np.stack([0.08 * np.cos(a), y, 0.08 * np.sin(a)], axis=1)          # a cylinder of radius 8 cm
+    b = rng.uniform(0, 1, 40)
+    buttock = np.stack([rng.uniform(-0.06, 0.06, 40), 0.1 * b, 0.12 + 0.06 * b], axis=1)   # 12-18 cm behind
+    assert len(trim_flesh(limb)) == len(limb)
+    fat = colliders_from_vertices(np.vstack([limb, buttock]), "capsule")
+    fit = colliders_from_vertices(trim_flesh(np.vstack([limb, buttock])), "capsule")
+    assert fat.size[0] > 0.12 and fat.pos[2] > 0.04
+    assert fit.size[0] == pytest.approx(0.08, abs=0.003) and abs(fit.pos[2]) < 0.003

@@ -25,6 +25,22 @@ from .anthropometry import (MASS_MODELS, MASS_SOURCE, NotHumanoid, human_masses,
 from .spec import Body, Collider, Dof, Mesh, RigError, RigSpec, Roles, colliders_from_vertices
 
 BOX_ROLES = ("left_foot", "right_foot", "left_toes", "right_toes")
+FLESH_FENCE = 1.5    # Tukey's fence: a vertex farther from the bone's axis than Q3 + 1.5 IQR is another part's flesh
+
+
+def trim_flesh(local: np.ndarray) -> np.ndarray:
+    """The vertices (bone frame, (N, 3)) that shape a capsule: without those whose distance from
+    the bone's axis (its local y) is an outlier above Tukey's fence, Q3 + FLESH_FENCE x IQR of
+    the distances (the IQR taken as at least 0.1 Q3). Automatic weights give a thigh the buttock's vertices (Rigify: 44 of 854, up
+    to 18 cm from the femur against a median of 9 cm), which made its capsule 14.5 cm thick and
+    put its centre 3 cm behind the bone; trimmed, 11.8 cm and 0.5 cm. A mesh whose vertices lie
+    about as far from the axis (a limb, a box) keeps them all."""
+    if len(local) < 8:
+        return local
+    r = np.hypot(local[:, 0], local[:, 2])
+    q1, q3 = np.percentile(r, [25.0, 75.0])
+    keep = r <= q3 + FLESH_FENCE * max(q3 - q1, 0.1 * q3)     # (an IQR of at least 10 % of Q3: a round limb)
+    return local[keep] if keep.sum() >= 4 else local
 
 
 # ------------------------------------------------------------------ frames
@@ -282,7 +298,7 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
                         pts = np.vstack([verts_world, heel])
                     collider = _level_box(pts, np.asarray(bone.pos, float), rot, sole_of.get(bone.name))
                 else:
-                    collider = colliders_from_vertices(collider_local, kind)
+                    collider = colliders_from_vertices(trim_flesh(collider_local), kind)
             except RigError as exc:
                 raise RigError(f"body {bone.name!r}: {exc}") from None
         else:

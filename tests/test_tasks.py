@@ -119,6 +119,19 @@ def test_dof_groups_follow_the_roles():
         match_dofs(spec, ["@tail"])
 
 
+def test_trunk_ends_at_the_chest_the_arms_hang_from():
+    """A rig with a neck of its own (four-segment spine, clavicles, neck, head): its trunk is the
+    spine up to the chest the clavicles hang from, not the neck (the default humanoid's head
+    sits on its chest, so its trunk is abdomen and chest)."""
+    import rig_variants
+    from blender_hierneat.sim.physics.tasks import dof_groups
+
+    spec = rig_variants.large_as_user_rig()
+    assert spec.body("clavicle_r").parent == "thorax_upper" and spec.body("neck").parent == "thorax_upper"
+    trunk = dof_groups(spec)["@trunk"]
+    assert {d.rsplit("_", 1)[0] for d in trunk} == {"lumbar", "thorax_lower", "thorax_upper"}
+
+
 def test_seed_connections_start_every_genome_at_zero():
     from blender_hierneat.sim.control.controller import build_network, task_inputs
     from blender_hierneat.sim.neat import Evolution, make_neat_config

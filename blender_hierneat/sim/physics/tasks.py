@@ -153,10 +153,23 @@ REACH_INPUTS = ["reach", "target:?", "hand_error:*"]
 RIGHT_ARM_OUTPUTS = ["@right_arm"]
 
 
+def _trunk(pelvis_to_head: list, shoulder_to_root: list, head: str) -> list:
+    """The trunk's bodies: those between the pelvis and the head (``pelvis_to_head``, head first)
+    from the chest down, the chest being the first of them the right shoulder hangs from; all of
+    them but the head if the arm does not branch off that chain."""
+    on_arm = set(shoulder_to_root)
+    for i, b in enumerate(pelvis_to_head):
+        if b != head and b in on_arm:
+            return pelvis_to_head[i:]
+    return [b for b in pelvis_to_head if b != head]
+
+
 def dof_groups(spec) -> dict:
     """Named DoF groups from the rig's roles, so tasks work on any rig:
     @right_arm (right shoulder down to the right hand), @legs (below the pelvis to
-    the toes), @trunk (above the pelvis up to, not including, the head), @toes."""
+    the toes), @trunk (above the pelvis up to the chest, the body the right arm branches off
+    from on the way to the head: a neck of its own is not trunk; the default humanoid's head
+    sits on its chest), @toes."""
     parent = {b.name: b.parent for b in spec.bodies}
 
     def chain(top, bottom, include_top=True):
@@ -173,7 +186,7 @@ def dof_groups(spec) -> dict:
         "right_arm": chain(r.right_shoulder, r.right_hand),
         "legs": chain(r.pelvis, r.left_toes, False) + chain(r.pelvis, r.right_toes, False)
         + chain(r.pelvis, r.left_foot, False) + chain(r.pelvis, r.right_foot, False),
-        "trunk": [b for b in chain(r.pelvis, r.head, False) if b != r.head],
+        "trunk": _trunk(chain(r.pelvis, r.head, False), chain(None, r.right_shoulder), r.head),
         "toes": [r.left_toes, r.right_toes],
     }
     return {f"@{k}": sorted({d.name for b in spec.bodies if b.name in set(v) for d in b.dofs})

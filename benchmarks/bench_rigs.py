@@ -16,8 +16,10 @@ warnings), then posing and standing are trained (``--generations`` generations e
 ``--population``, default training settings otherwise, stop at targets included) and standing
 survival is measured as ``evaluate`` does it (``--trials`` 10 s episodes with pushes of 50-150 N
 for 0.1-0.2 s every 2 s, seeds not used in training), with the rest pose held by PD alone under
-the same pushes for comparison. The target (issue 8): every rig >= 80 % standing survival after
-this small training (the default rig: 90 %). This is a benchmark script, not a test: it prints
+the same pushes for comparison, and with the trained posing module alone (what its frozen
+output does to the standing). Each trained controller is written to the ``--out`` folder. The
+target (issue 8): every rig >= 80 % standing survival after this small training (the default
+rig: 90 %). This is a benchmark script, not a test: it prints
 its figures (a table, or one JSON object with --json) and sets itself to nice 10.
 """
 
@@ -82,8 +84,9 @@ def export_with_bpy(names: list, folder: str) -> dict:
 
 
 def train_and_measure(spec, *, population: int, generations: int, trials: int, seed: int, workers: int,
-                      events_path: str) -> dict:
-    """Posing + standing trained on ``spec``; standing survival as ``evaluate`` measures it."""
+                      events_path: str, controller_path: str = "") -> dict:
+    """Posing + standing trained on ``spec`` (the controller written to ``controller_path`` if given);
+    standing survival as ``evaluate`` measures it, with both modules and with posing alone."""
     from blender_hierneat.sim.control.playback import controller_network, standing_figures
     from blender_hierneat.sim.physics.episodes import EpisodeRunner
     from blender_hierneat.sim.training.events import EventLog
@@ -104,12 +107,17 @@ def train_and_measure(spec, *, population: int, generations: int, trials: int, s
             if ev["type"] == "module_done":
                 ran[ev["module"]] = ev["generations_run"]
     train_s = time.perf_counter() - t0
+    if controller_path:
+        ctl.save(controller_path)
     runner = EpisodeRunner(ctl.compiled_model(), ctl.layout, nthread=workers)
     net = controller_network(ctl, ["posing", "standing"], copies=trials)
     task = next(m.task for m in ctl.modules if m.task.name == "standing")
     seeds = [12345 + 1000 * i + 1 for i in range(trials)]       # evaluate's standing seeds (seed 12345)
     figures = standing_figures(runner, net, task, seeds, seconds=10.0, pd_baseline=True)
-    return {"train_s": round(train_s, 1), "generations_run": ran, **figures}
+    posing = standing_figures(runner, controller_network(ctl, ["posing"], copies=trials), task, seeds, seconds=10.0,
+                              pd_baseline=False)       # what the frozen posing module alone does under the pushes
+    return {"train_s": round(train_s, 1), "generations_run": ran, **figures,
+            "posing_only_standing_survival": posing["standing_survival"]}
 
 
 def main(argv=None) -> int:
@@ -159,7 +167,8 @@ def main(argv=None) -> int:
             os.unlink(events)
         row.update(train_and_measure(spec, population=args.population, generations=args.generations,
                                      trials=args.trials, seed=args.seed, workers=args.workers,
-                                     events_path=events))
+                                     events_path=events,
+                                     controller_path=os.path.join(folder, f"{name}_controller.json")))
         row["target"] = TARGET.get(name, TARGET_OTHER)
         row["meets_target"] = row["standing_survival"] >= row["target"]
         rows.append(row)
@@ -173,8 +182,8 @@ def main(argv=None) -> int:
         print(json.dumps(result, indent=1))
         return 0
     default = next((r for r in rows if r["rig"] == "default"), None)
-    head = ("rig", "bodies", "DoFs", "merged", "PD upright (s)", "standing", "PD-alone standing", "default's",
-            "target")
+    head = ("rig", "bodies", "DoFs", "merged", "PD upright (s)", "standing", "PD-alone standing",
+            "posing module alone", "default's", "target")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     def pct(x):
@@ -183,6 +192,7 @@ def main(argv=None) -> int:
     for r in rows:
         cells = [r["rig"], r["bodies"], r["dofs"], r["merged_bones"], f"{r['pd_upright_s']:g}",
                  pct(r["standing_survival"]), pct(r.get("pd_only_standing_survival")),
+                 pct(r.get("posing_only_standing_survival")),
                  pct(default["standing_survival"] if default else None),
                  pct(r["target"]) + ("" if r["meets_target"] else " (missed)")]
         print("| " + " | ".join(str(c) for c in cells) + " |")

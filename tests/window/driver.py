@@ -327,6 +327,17 @@ def script():
         bpy.ops.hierneat.push_add()
     item = pb.scene_pushes[pb.push_index]
     item.direction, item.force, item.duration = (0.0, 1.0, 0.0), 120.0, 0.2
+    # a reach target only frame_set can place (a constraint copying a keyed Empty): sampled a few
+    # frames a timer tick
+    path = bpy.data.objects.new("ReachPath", None)
+    target = bpy.data.objects.new("ReachTarget", None)
+    for o in (path, target):
+        scene.collection.objects.link(o)
+    for frame, loc in ((1, (0.3, -0.45, 1.3)), (BAKE_FRAMES, (0.45, -0.3, 1.45))):
+        path.location = loc
+        path.keyframe_insert("location", frame=frame)
+    target.constraints.new("COPY_LOCATION").target = path
+    pb.reach, pb.reach_target = True, target
     scene.frame_set(1)
     # scroll the sidebar to its end (the Playback section, the bake's progress and outcome), as a user would
     win, ui = window(), region_of(area_of("VIEW_3D"), "UI")
@@ -342,12 +353,22 @@ def script():
     bake_state = getattr(bpy.context.window_manager, "hierneat_bake", None)
     if bake_state is not None:
         shot = False
+        from blender_hierneat.ops import baking
+
+        phases = set()
         while bake_state.state == "RUNNING":
+            pending = baking._pending
+            if pending is not None:
+                phases.add(pending.phase)
+                if pending.sampler is not None:
+                    R["bake_sampler"] = pending.sampler.method
             if not shot and bake_state.progress >= 0.2:
                 screenshot("6_baking.png")
                 shot = True
             yield
         R["bake_state"], R["bake_message"] = bake_state.state, bake_state.message
+        R["bake_phases"] = sorted(phases)
+        R["bake_frame_after"] = scene.frame_current          # the sampling restored it
     R["bake_seconds"] = round(time.monotonic() - t, 2)
     arm = next(o for o in bpy.data.objects if o.type == "ARMATURE")
     ad = arm.animation_data

@@ -159,6 +159,9 @@ def test_bake_keys_the_armature(session):
     assert session["bake"] == ["FINISHED"] and session["baked_action"], session.get("bake_message")
     assert session["bake_state"] == "DONE" and "baked 1000 frames of 16 bones" in session["bake_message"]
     assert "placed pushes: 2.00 s 120 N" in session["bake_message"]          # the push placed in the panel
+    # the constrained reach target was sampled with frame_set a few frames a tick, the frame restored
+    assert session["bake_sampler"] == "frame_set" and "reach target 'ReachTarget'" in session["bake_message"]
+    assert {"load", "sample", "simulate"} <= set(session["bake_phases"]) and session["bake_frame_after"] == 1
 
 
 def test_quitting_leaves_no_process(session):

@@ -31,13 +31,10 @@ import bpy
 from bpy.app.handlers import persistent
 from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from ..sim.control.trajectory import TrajectoryError
-from ..sim.neat.genome import ControllerError
-from ..sim.rig.spec import RigError
 from ..sim.training import jobs
+from ..sim.util.jsonio import USER_ERRORS
 from . import deps
 
-_USER_ERRORS = (TrajectoryError, ControllerError, RigError, ValueError, OSError)
 
 POLL_SECONDS = 0.1
 SAMPLE_BUDGET_S = 0.03          # frame_set sampling of a reach target: at most this much a tick
@@ -217,7 +214,7 @@ def _advance(p: _Pending, state) -> Optional[tuple]:
         return None
     if p.phase == "load":
         if p.error is not None:
-            if not isinstance(p.error, _USER_ERRORS):
+            if not isinstance(p.error, USER_ERRORS):
                 traceback.print_exception(p.error)
             return "ERROR", f"bake failed: {p.error}"
         _loaded(p, state)
@@ -266,7 +263,7 @@ def _tick() -> Optional[float]:
         try:
             outcome = _advance(p, state)
         except Exception as exc:          # a bad trajectory, a bone gone, a wrong rig: say so, keep Blender up
-            if not isinstance(exc, _USER_ERRORS):
+            if not isinstance(exc, USER_ERRORS):
                 traceback.print_exc()
             outcome = "ERROR", f"bake failed: {exc}"
         if outcome is not None:

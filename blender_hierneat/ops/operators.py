@@ -16,10 +16,9 @@ from bpy.props import EnumProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper
 
 from ..sim.rig.spec import ROLE_NAMES, RigError, RigSpec
-from ..sim.util.jsonio import atomic_write_text
+from ..sim.util.jsonio import USER_ERRORS, atomic_write_text
 from ..sim.rig.files import DEFAULT_RIG, find_rig
-from ..sim.control.trajectory import Trajectory, TrajectoryError
-from ..sim.neat.genome import ControllerError
+from ..sim.control.trajectory import Trajectory
 from . import bake as bake_mod
 from . import baking
 from ..sim.control import playback as sim_playback
@@ -30,7 +29,6 @@ from .props import BLEND_RELATIVE, import_options, playback_request
 from .rig_create import build_armature
 from .rig_extract import extract_rigspec, find_armature
 
-USER_ERRORS = (RigError, TrajectoryError, ControllerError, ValueError, OSError)
 
 
 def _run(op: bpy.types.Operator, fn: Callable[[], set[str]]) -> set[str]:

@@ -29,8 +29,8 @@ from bpy.app.handlers import persistent
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 from ..sim.neat.genome import ControllerError
-from ..sim.rig.spec import RigError
 from ..sim.training import jobs
+from ..sim.util.jsonio import USER_ERRORS
 from . import deps, preview
 from .props import BLEND_RELATIVE, import_options
 from .rig_extract import extract_rigspec, find_armature
@@ -387,7 +387,7 @@ class HIERNEAT_OT_train(bpy.types.Operator):
             folder = jobs.new_job_folder(base)
             spec.save(os.path.join(folder, "rig.json"))
             job = jobs.start_job(folder, request, self.interpreter or interpreter)
-        except (RigError, ControllerError, ValueError, OSError) as exc:
+        except USER_ERRORS as exc:
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
         except Exception as exc:

@@ -23,6 +23,11 @@ class HierneatError(ValueError):
     """Bad user data (a file, a field, a setting); the message names where and what."""
 
 
+#: What bad user data (HierneatError and any other ValueError) or the file system (OSError) raises:
+#: its message is for the user. Anything else is a bug (a traceback for the console).
+USER_ERRORS = (HierneatError, ValueError, OSError)
+
+
 def is_int(value: Any) -> bool:
     """True for an int that is not a bool (JSON true/false are not numbers here)."""
     return isinstance(value, int) and not isinstance(value, bool)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from blender_hierneat.sim.rig.armature import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone,
+from blender_hierneat.sim.rig.armature import (ArmatureData, BoneMeta, ImportOptions, MeshPart, RawBone, RigMeta,
                                                   orthonormal_bone_frame, rigspec_from_armature)
 from blender_hierneat.sim.rig.spec import RigError
 from blender_hierneat.sim.rig.build import bone_frame
@@ -177,6 +177,16 @@ def test_bone_meta_restores_names_gains_and_masses():
     assert spec.body("knee_body").bone == "shin.L" and spec.body("knee_body").mass == 3.5
     with pytest.raises(RigError, match="bone metadata is unreadable"):
         BoneMeta.from_json('{"format": "hierneat-bone-meta/1"}')
+
+
+@pytest.mark.parametrize("text, problem", [("[1]", "must be a JSON object"), ('"x"', "must be a JSON object"),
+                                           ('{"format": "x"}', "unsupported metadata format 'x'")])
+def test_stored_metadata_of_another_shape_is_a_rig_error(text, problem):
+    """A custom property that is JSON but not our object (a list, a string, another format) is a
+    RigError (the export warns and ignores it), never an AttributeError."""
+    for cls, what in ((BoneMeta, "bone"), (RigMeta, "rig")):
+        with pytest.raises(RigError, match=f"{what} metadata is unreadable .*{problem}"):
+            cls.from_json(text)
 
 
 def test_orthonormal_bone_frame_handles_scale_and_rejects_mirrors():

@@ -65,7 +65,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from ..util.jsonio import strict_json_loads
+from ..util.jsonio import check_format, strict_json_loads
 from .bone_names import BoneClass, classify_bone, is_twist_bone, segment_base, unique_names
 from .spec import ROLE_NAMES, MergedBone, RigError, RigSpec, Roles
 from .build import BoneInput, DofInput, build_rigspec
@@ -129,9 +129,7 @@ class BoneMeta:
     def from_json(cls, text: str) -> "BoneMeta":
         """Parse; raises RigError naming the problem."""
         try:
-            d = strict_json_loads(text, "metadata", ValueError)
-            if d.get("format") != META_FORMAT:
-                raise ValueError(f"format {d.get('format')!r} is not {META_FORMAT!r}")
+            d = check_format(strict_json_loads(text, "metadata", ValueError), META_FORMAT, "metadata", ValueError)
             dofs = [DofMeta(name=str(x["name"]), axis=tuple(float(a) for a in x["axis"]),
                             range=(float(x["range"][0]), float(x["range"][1])), kp=float(x["kp"]),
                             stiffness=float(x.get("stiffness", 0.0)), damping=float(x.get("damping", 0.0)),
@@ -159,9 +157,7 @@ class RigMeta:
     @classmethod
     def from_json(cls, text: str) -> "RigMeta":
         try:
-            d = strict_json_loads(text, "metadata", ValueError)
-            if d.get("format") != RIG_META_FORMAT:
-                raise ValueError(f"format {d.get('format')!r} is not {RIG_META_FORMAT!r}")
+            d = check_format(strict_json_loads(text, "metadata", ValueError), RIG_META_FORMAT, "metadata", ValueError)
             return cls(name=str(d["name"]), hand_site=tuple(float(x) for x in d["hand_site"]),
                        notes=str(d.get("notes", "")))
         except (ValueError, KeyError, TypeError) as exc:

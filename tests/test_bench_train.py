@@ -66,4 +66,24 @@ def test_a_reaching_check_that_misses_its_reach_target_skips_the_standing_episod
     assert reaching["module"] == "reaching" and not reaching["target_met"]
     assert reaching["figures"]["reach_error_m"] > 0.05       # one generation does not reach
     assert "standing_survival" not in reaching["figures"]
-    assert "standing_survival not measured >= 0.9" in target_line(reaching)
+    assert "standing_survival not measured (target >= 0.9" in target_line(reaching)
+
+
+def test_a_stop_file_ends_a_cli_run_at_its_next_generation_as_done(tmp_path):
+    """The main job's baseline runs beside the hierarchy and stops when the hierarchy is done."""
+    from blender_hierneat.sim import cli
+    from blender_hierneat.sim.control.controller import Controller
+
+    stop = tmp_path / "stop"
+    stop.write_text("now\n")
+    out, events = tmp_path / "c.json", tmp_path / "e.jsonl"
+    code = cli.main(["train", "--baseline", "--modules", "posing,standing", "--population", "8",
+                     "--generations", "5", "--workers", "1", "--out", str(out), "--events", str(events),
+                     "--stop-file", str(stop), "--quiet"])
+    assert code == 0
+    ctl = Controller.load(str(out))
+    assert [m.name for m in ctl.modules] == ["baseline_standing"]
+    # the watcher is a thread: generation 0 may finish before it sees the file, but never a 10-generation budget
+    assert 1 <= len(ctl.modules[0].history) <= 2
+    types = [json.loads(l)["type"] for l in events.read_text().splitlines()]
+    assert types[-1] == "done"

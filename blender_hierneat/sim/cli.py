@@ -133,28 +133,56 @@ def cmd_demo(args) -> int:
 
     budget = QUICK_BUDGET if args.budget == "quick" else {}
     paths, walls = {}, {}
-    for label, baseline in (("hierarchical", False), ("baseline", True)):
-        if baseline and args.no_baseline:
-            continue
-        settings = TrainSettings(seed=args.seed, baseline=baseline, **budget)
-        events_path = os.path.join(out, f"events_{label}.jsonl")
-        if os.path.exists(events_path):
-            os.unlink(events_path)
-        ctl_path = os.path.join(out, f"controller_{label}.json")
+    for label in ("hierarchical", "baseline"):
+        for name in (f"events_{label}.jsonl", f"controller_{label}.json"):
+            if os.path.exists(os.path.join(out, name)):
+                os.unlink(os.path.join(out, name))
+    # The hierarchy trains here and the baseline at the same time in a worker process, each on half
+    # the cores, so the baseline gets the hierarchy's wall time and compute: when the hierarchy is
+    # done, the stop file tells the baseline to finish its generation (its cap is the sum of the
+    # modules' budgets).
+    cores = args.workers or os.cpu_count() or 1
+    own = cores if args.no_baseline else max(1, cores // 2)
+    stop_file = os.path.join(out, ".hierarchy_done")
+    if os.path.exists(stop_file):
+        os.unlink(stop_file)
+    child = None if args.no_baseline else _start_baseline(args, out, budget, max(1, cores - own), stop_file)
+    try:
         t0 = time.monotonic()
+        label = "hierarchical"
+        events_path, ctl_path = os.path.join(out, f"events_{label}.jsonl"), os.path.join(out, f"controller_{label}.json")
         events = EventLog(events_path, progress=None)
-        # the baseline gets the hierarchy's wall time (its generation cap is the sum of the modules')
-        limit = walls.get("hierarchical") if baseline else None
-        outcome, ctl = Trainer(spec, settings, workers=args.workers, events=events,
-                               time_limit_s=limit).run_job(ctl_path)
+        outcome, ctl = Trainer(spec, TrainSettings(seed=args.seed, **budget), workers=own,
+                               events=events).run_job(ctl_path)
         events.close()
         if outcome != "done":
             print(f"\n[3] {label} training cancelled", file=sys.stderr)
             return 130
         walls[label] = time.monotonic() - t0
         paths[label] = (ctl_path, events_path)
-        print(f"\n[3] trained {label} ({', '.join(ctl.module_names())}) in {walls[label]:.0f} s"
-              f"{' (the hierarchy' + chr(39) + 's wall time)' if baseline else ''}: {ctl_path}")
+        print(f"\n[3] trained {label} ({', '.join(ctl.module_names())}) in {walls[label]:.0f} s "
+              f"on {own} thread(s): {ctl_path}")
+        if child is not None:
+            atomic_write_text(stop_file, f"{walls[label]:.3f}\n")
+            code = child.wait()
+            child = None
+            label = "baseline"
+            ctl_path = os.path.join(out, f"controller_{label}.json")
+            if code != 0 or not os.path.exists(ctl_path):
+                print(f"[3] the baseline run failed (exit {code}): see {os.path.join(out, 'baseline.log')}",
+                      file=sys.stderr)
+                return 1
+            walls[label] = time.monotonic() - t0
+            paths[label] = (ctl_path, os.path.join(out, f"events_{label}.jsonl"))
+            gens = sum(1 for line in open(paths[label][1], encoding="utf-8") if '"type": "generation"' in line)
+            print(f"[3] trained baseline (one network, {gens} generations) in the same {walls[label]:.0f} s "
+                  f"on {max(1, cores - own)} thread(s): {ctl_path}")
+    finally:
+        if child is not None:       # the hierarchy failed or was interrupted: no orphan baseline
+            child.terminate()
+            child.wait()
+        if os.path.exists(stop_file):
+            os.unlink(stop_file)
     figures, summary = {}, {}
     for label, (ctl_path, _) in paths.items():
         figures[label] = evaluate_controller(Controller.load(ctl_path), trials=args.trials, workers=args.workers)
@@ -180,6 +208,27 @@ def cmd_demo(args) -> int:
                          + (f" Baseline: {summary['baseline'][1]}." if "baseline" in summary else ""))
     print(f"[5] fitness plot: {png} ({verdict})")
     return 0
+
+
+def _start_baseline(args, out: str, budget: dict, workers: int, stop_file: str):
+    """The main job's baseline as a `train --baseline` worker process (its output in out/baseline.log);
+    it stops when ``stop_file`` appears, and by itself if this process dies (its stdin closes)."""
+    import subprocess
+
+    cmd = [sys.executable, "-m", __package__, "train", "--baseline", "--seed", str(args.seed),
+           "--workers", str(workers), "--out", os.path.join(out, "controller_baseline.json"),
+           "--events", os.path.join(out, "events_baseline.jsonl"), "--stop-file", stop_file,
+           "--watch-stdin", "--quiet"]
+    if args.rig:
+        cmd += ["--rig", args.rig]
+    if budget:
+        cmd += ["--population", str(budget["population"]),
+                "--generations", str(max(budget["generations"].values()))]
+    log = open(os.path.join(out, "baseline.log"), "w", encoding="utf-8")
+    try:
+        return subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=log, stderr=subprocess.STDOUT)
+    finally:
+        log.close()
 
 
 def _modules_arg(text: Optional[str]) -> Optional[list[str]]:
@@ -272,6 +321,10 @@ def cmd_train(args) -> int:
                 trainer.evaluator = evaluator
                 print(f"ray backend: {evaluator.num_workers} workers", file=sys.stderr)
             install_stop_handlers(trainer, watch_stdin=args.watch_stdin)
+            if args.stop_file:
+                from .training.trainer import on_file_created
+
+                on_file_created(args.stop_file, trainer.stop_requested.set)
         except Exception as exc:  # the event stream must say why a job died
             trainer.reporter.job_failed(exc)
             raise
@@ -545,6 +598,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="DIR", help="checkpoint folder: written every generation; resumed if present")
     p.add_argument("--settings", help="JSON file of TrainSettings overrides (tasks, NEAT, budgets)")
     p.add_argument("--watch-stdin", action="store_true", help="stop cleanly when stdin closes (parent died)")
+    p.add_argument("--stop-file", metavar="PATH",
+                   help="once PATH exists, finish at the next generation as at the budget (the controller is "
+                        "written as done; a run stopped this way is not reproducible)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 

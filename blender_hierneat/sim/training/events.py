@@ -131,8 +131,10 @@ def target_line(ev: dict) -> str:
             continue
         op = ">=" if k == "standing_survival" else "<="
         spare = f" + {target['margin_se']:g} s.e." if k == "standing_survival" and target.get("margin_se") else ""
-        value = figs.get(k, "not measured")
-        parts.append(f"{k} {value} {op} {v}{spare}")
+        if k not in figs:      # e.g. reaching's standing episodes, skipped while the reach misses
+            parts.append(f"{k} not measured (target {op} {v}{spare})")
+        else:
+            parts.append(f"{k} {figs[k]} {op} {v}{spare}")
     if "standing_survival" in target and "pd_only_standing_survival" in figs:
         parts.append(f"PD alone {figs['pd_only_standing_survival']}")
     verdict = "target met at generation" if ev.get("target_met") else "target NOT met in"

@@ -135,6 +135,9 @@ class Trainer:
         # Wall-time cap of a run (the main job gives the baseline the hierarchy's time). A stage
         # reaching it stops as at its generation cap; a run stopped by the clock is not reproducible.
         self.time_limit_s = time_limit_s
+        # Set from outside (e.g. the main job, when the hierarchy it races is done): the running stage
+        # stops at the next generation as at its cap, and so do the stages after it. Not reproducible.
+        self.stop_requested = threading.Event()
         self.frozen: list[Module] = []
         self.cancel_requested = threading.Event()
         self.stage_index = 0
@@ -201,8 +204,8 @@ class Trainer:
                 if self.cancel_requested.is_set():
                     raise Cancelled()
                 gen = self.evolution.generation
-                at_cap = gen >= generations or (self.time_limit_s is not None and gen > 0
-                                                and time.monotonic() - started >= self.time_limit_s)
+                at_cap = gen >= generations or (gen > 0 and (self.stop_requested.is_set() or (
+                    self.time_limit_s is not None and time.monotonic() - started >= self.time_limit_s)))
                 # checked before the next generation runs, from state a checkpoint holds, so a
                 # resumed run makes the same checks (and stops at the same generation)
                 if at_cap or (s.stop_at_targets and gen > 0 and gen % s.check_every == 0):
@@ -457,6 +460,16 @@ def install_stop_handlers(trainer: Trainer, watch_stdin: bool = False) -> None:
     if watch_stdin:
         # the parent is gone: ask the trainer to stop, give it a few seconds to checkpoint, then go
         on_stdin_closed(trainer.cancel_requested.set, grace_seconds=30.0)
+
+
+def on_file_created(path: str, then, poll_seconds: float = 0.5) -> None:
+    """When ``path`` exists, call ``then()`` once. A daemon thread; returns at once."""
+    def watch():
+        while not os.path.exists(path):
+            time.sleep(poll_seconds)
+        then()
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def on_stdin_closed(then, grace_seconds: float = 0.0) -> None:

@@ -176,3 +176,31 @@ def test_resume_with_the_same_settings_continues(tmp_path, checkpoint):
              "--out", tmp_path / "c.json", "--quiet")
     assert r.returncode == 0 and "resuming from" in r.stderr, r.stderr
     assert Controller.load(str(tmp_path / "c.json")).training == settings.to_dict()
+
+
+def test_a_baseline_starts_with_every_modules_seeds_and_the_plain_neat_settings():
+    """One network for every skill: the seeds of posing, standing and reaching, and TRAINING_NEAT without
+    any one module's overrides (not reaching's faster weight mutation, made for its ~28 seeds)."""
+    from blender_hierneat.sim.control.controller import task_inputs
+    from blender_hierneat.sim.physics.layout import make_layout
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.training.settings import TRAINING_NEAT
+    from blender_hierneat.sim.training.trainer import seed_pairs
+    from conftest import DEFAULT_RIG
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    layout = make_layout(spec.dof_names)
+    hier, base = TrainSettings(), TrainSettings(baseline=True)
+    (stage,) = base.stages()
+    stage = stage[0]
+    assert base.is_baseline_stage(stage) and not hier.is_baseline_stage("reaching")
+    assert [t.name for t in base.stage_seed_tasks(stage)] == ["posing", "standing", "reaching"]
+    assert [t.name for t in hier.stage_seed_tasks("reaching")] == ["reaching"]
+    pairs = lambda t: set(seed_pairs(spec, layout, t, task_inputs(layout, "reaching")))
+    reaching = pairs(hier.task("reaching"))
+    # reaching alone: the reach inputs to the right arm, nothing from the bias
+    assert reaching and all(layout.inputs[-i - 1] != "bias" for i, _ in reaching)
+    union = set().union(*(pairs(t) for t in base.stage_seed_tasks(stage)))
+    assert reaching < union and pairs(hier.task("standing")) < union
+    assert base.neat_settings(stage).weight_mutate_rate == TRAINING_NEAT["weight_mutate_rate"]
+    assert hier.neat_settings("reaching").weight_mutate_rate > TRAINING_NEAT["weight_mutate_rate"]

@@ -291,9 +291,12 @@ def match_dofs(spec, patterns) -> list:
 def default_task(name: str) -> TaskSettings:
     """The defaults for one module: posing < standing < reaching, each adding objectives.
 
-    Seed connections (weight 0): posing, the bias to every joint; standing, the
-    balance sensors to the legs and trunk; reaching, the reach inputs to the right arm
-    (not the balance seeds again: mutating them made most reaching offspring fall)."""
+    Seed connections (weight 0): posing, the bias to every joint; standing, the bias and
+    the balance sensors to the legs and trunk; reaching, the reach inputs to the right arm
+    only (not the balance seeds again: mutating them made most reaching offspring fall; nor
+    the bias to every joint: with them its first generations re-tuned the posture of the
+    modules below instead of moving the arm: seed 1 stayed 0.6-0.7 m from its targets for
+    35 generations, 0.31 m after 10 without them; measured, docs/training.md)."""
     if name == "posing":
         return TaskSettings(name="posing", seconds=3.0, weights={"rest_pose": 1.0, "rest_pose_end": 2.0},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
@@ -310,7 +313,7 @@ def default_task(name: str) -> TaskSettings:
                                      "reach": 3.0, "torque": 0.5},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
                             pose_dofs=["*", "!@right_arm"], reach=ReachSettings(),
-                            seed_connections=[[["bias"], ["*"]], [REACH_INPUTS, RIGHT_ARM_OUTPUTS]])
+                            seed_connections=[[REACH_INPUTS, RIGHT_ARM_OUTPUTS]])
     # the reaching arm is free: J (the posed DoFs) leaves it out, as the paper chooses J by task
     raise ValueError(f"unknown task {name!r}; tasks are {', '.join(TASKS)}")
 

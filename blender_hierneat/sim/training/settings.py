@@ -51,7 +51,14 @@ TRAINING_NEAT = {
 # Per module, on top of TRAINING_NEAT. Standing's ~270 seed connections: letting a few
 # be switched off (as NEAT does) kept far more of its offspring upright (measured: mean
 # fitness ~1000 vs ~350 of 1600 after 30 generations).
-MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01}}
+# Reaching's 28 seed connections (reach inputs x right-arm DoFs) start at weight 0 and must grow
+# to ~1. From the same frozen posing and standing (seed 1; docs/training.md): at 0.03 (the other
+# modules' rate) its reach error was still 0.60 m after 20 generations; at 0.1 it met its target
+# at generation 35 (4.0 cm, standing 95 %); at 0.25 it was faster at first (0.10 m at 10) and
+# slower to finish (0.075 m at 25). The baseline (one network for every skill) gets TRAINING_NEAT
+# alone, as before: "baseline" is its key here, not its final task's.
+MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01}, "reaching": {"weight_mutate_rate": 0.1}}
+BASELINE_KEY = "baseline"
 
 
 @dataclass
@@ -123,10 +130,12 @@ class TrainSettings:
         return _build(TaskSettings.from_dict, merged, f"tasks.{name}")
 
     def neat_settings(self, stage: Optional[str] = None) -> NeatSettings:
-        """The NEAT settings of a stage: defaults, then ``neat``, then ``module_neat`` of its task."""
+        """The NEAT settings of a stage: defaults, then ``neat``, then ``module_neat`` of its task (of
+        ``"baseline"`` for a baseline's one stage)."""
         d = dict(self.neat)
         if stage is not None:
-            d.update(self.module_neat.get(self.stage_task_name(stage), {}))
+            key = BASELINE_KEY if self.is_baseline_stage(stage) else self.stage_task_name(stage)
+            d.update(self.module_neat.get(key, {}))
         d["pop_size"] = self.population
         return _build(NeatSettings.from_dict, {**NeatSettings().to_dict(), **d}, "neat")
 
@@ -139,6 +148,17 @@ class TrainSettings:
             final = self.modules[-1]
             return [(f"baseline_{final}", final, sum(self.generations[m] for m in self.modules))]
         return [(m, m, self.generations[m]) for m in self.modules]
+
+    def is_baseline_stage(self, stage: str) -> bool:
+        """Whether ``stage`` is a baseline's one stage (one network for all the modules' tasks)."""
+        return self.baseline and stage == self.stage_plan()[0][0]
+
+    def stage_seed_tasks(self, stage: str) -> list[TaskSettings]:
+        """The tasks whose seed connections a stage's genomes start with: its own; for a baseline,
+        every module's (one network that must do all their skills starts with all their seeds)."""
+        if self.is_baseline_stage(stage):
+            return [self.task(m) for m in self.modules]
+        return [self.stage_task(stage)]
 
     def stages(self) -> list[tuple[str, int]]:
         """(stage name, generations) in training order (see :meth:`stage_plan`)."""
@@ -366,7 +386,7 @@ _OVERRIDES.update({
     (TrainSettings, "modules"): _List(_Str()),
     (TrainSettings, "generations"): _Map(TASKS, _Int(), "modules"),
     (TrainSettings, "neat"): _NEAT,
-    (TrainSettings, "module_neat"): _Map(TASKS, _NEAT, "modules"),
+    (TrainSettings, "module_neat"): _Map(TASKS + (BASELINE_KEY,), _NEAT, "modules"),
     (TrainSettings, "tasks"): _Map(TASKS, _TASK, "tasks", base_for=lambda k: default_task(k).to_dict()),
     (TrainSettings, "targets"): _Map(tuple(DEFAULT_TARGETS), _Float(), "targets"),
     (TaskSettings, "weights"): _Map(OBJECTIVES, _Float(), "objectives"),

@@ -195,8 +195,11 @@ class Trainer:
                 config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings(stage))
                 self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
                 if s.seed_connections:
-                    add_seed_connections(self.evolution,
-                                         seed_pairs(self.spec, self.layout, task, task_inputs(self.layout, task.name)))
+                    allowed = task_inputs(self.layout, task.name)
+                    pairs = sorted({p for t in s.stage_seed_tasks(stage)
+                                    for p in seed_pairs(self.spec, self.layout, t, allowed)},
+                                   key=lambda p: (p[1], -p[0]))
+                    add_seed_connections(self.evolution, pairs)
             if self.reporter not in self.evolution.reporters.reporters:    # new, or restored from a checkpoint
                 self.evolution.add_reporter(self.reporter)
             fit = self._fitness_function(stage, task)

@@ -175,8 +175,9 @@ def cmd_demo(args) -> int:
             walls[label] = time.monotonic() - t0
             paths[label] = (ctl_path, os.path.join(out, f"events_{label}.jsonl"))
             gens = sum(1 for line in open(paths[label][1], encoding="utf-8") if '"type": "generation"' in line)
-            print(f"[3] trained baseline (one network, {gens} generations) in the same {walls[label]:.0f} s "
-                  f"on {max(1, cores - own)} thread(s): {ctl_path}")
+            print(f"[3] trained baseline (one network, {gens} generations) beside it on {max(1, cores - own)} "
+                  f"thread(s), stopped at the first generation end after the hierarchy's {walls['hierarchical']:.0f} s "
+                  f"(at {walls[label]:.0f} s): {ctl_path}")
     finally:
         if child is not None:       # the hierarchy failed or was interrupted: no orphan baseline
             child.terminate()

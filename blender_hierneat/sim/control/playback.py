@@ -70,10 +70,11 @@ def standing_figures(runner: EpisodeRunner, net, task, seeds: Sequence[int], *, 
 
 def reaching_figures(runner: EpisodeRunner, net, task, seeds: Sequence[int], *, cycles: int = 3) -> dict:
     """reach_error_m: median hand-target distance at the end of the reach phases over ``cycles``
-    reach-and-return cycles per seed; reach_falls: episodes that failed; falls: of which by falling."""
+    reach-and-return cycles per seed; reach_falls: episodes that failed; falls: of which by falling.
+    Without pushes, even if the task trains with them (standing under pushes is measured on its own)."""
     r = task.reach or ReachSettings()
     seconds = r.first_phase_seconds + cycles * (r.reach_seconds + r.return_seconds)
-    task = replace(task, reach=r)
+    task = replace(task, reach=r, pushes=None)
     sched = [make_schedule(task, runner.control_hz, s, seconds=seconds) for s in seeds]
     res = runner.run(net, len(seeds), task, sched)
     ends = [e for per in res.reach_end_errors for e in per]

@@ -241,7 +241,7 @@ def measure(args) -> dict:
                 trainer.runner = runners[2]
                 m = min(n, 100)
                 net = build_network(trainer.layout, frozen, candidates=genomes[:m],
-                                    candidate_inputs=task_inputs(trainer.layout, task.name))
+                                    candidate_inputs=task_inputs(trainer.layout, task))
                 survived = runners[2].run(net, m, task, make_schedule(task, trainer.sim.control_hz, seeds[0])).survived
                 row["full_episode_fraction"] = float(np.mean(survived) / round(task.seconds * trainer.sim.control_hz))
                 row.update(serial_part(spec, n, args.seconds))

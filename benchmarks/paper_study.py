@@ -150,7 +150,7 @@ def score_final_task(trainer, record, final_task, episodes: int) -> list:
     for (stage, n_frozen), idx in _networks(trainer, record):
         genomes = [record[i]["genome"] for i in idx]
         net = build_network(trainer.layout, trainer.frozen[:n_frozen], candidates=genomes,
-                            candidate_inputs=task_inputs(trainer.layout, record[idx[0]]["task"]))
+                            candidate_inputs=task_inputs(trainer.layout, trainer.settings.stage_task(stage)))
         total = np.zeros(len(idx))
         for e in range(episodes):
             sched = make_schedule(final_task, hz, HELD_OUT + e)
@@ -160,13 +160,14 @@ def score_final_task(trainer, record, final_task, episodes: int) -> list:
     return scores
 
 
-def behaviour(trainer, frozen, genomes, task_name, trials: int, pd_survival: float) -> list:
+def behaviour(trainer, frozen, genomes, task, trials: int, pd_survival: float) -> list:
     """Behaviour figures of each genome on top of ``frozen`` (all on), as evaluate_controller
     measures them: posing RMS (median), standing survival (10 s, default pushes), reach error
-    (median of the reach ends, 3 cycles) and falls while reaching; and which targets are met."""
+    (median of the reach ends, 3 cycles) and falls while reaching; and which targets are met.
+    ``task``: the genomes' own task (it says which inputs they read)."""
     s, hz, n = trainer.settings, trainer.sim.control_hz, len(genomes)
     net = build_network(trainer.layout, frozen, candidates=[g for _ in range(trials) for g in genomes],
-                        candidate_inputs=task_inputs(trainer.layout, task_name))
+                        candidate_inputs=task_inputs(trainer.layout, task))
     seeds = [HELD_OUT + 1000 + t for t in range(trials)]
 
     def run(task, seconds, offset, terminate=True):
@@ -179,7 +180,7 @@ def behaviour(trainer, frozen, genomes, task_name, trials: int, pd_survival: flo
     stood = (run(standing, 10.0, 1).failure == 0).reshape(trials, n)
     reaching = s.task("reaching")
     r = reaching.reach or ReachSettings()
-    res = run(replace(reaching, reach=r), r.first_phase_seconds + 3 * (r.reach_seconds + r.return_seconds), 2)
+    res = run(replace(reaching, reach=r, pushes=None), r.first_phase_seconds + 3 * (r.reach_seconds + r.return_seconds), 2)
     out = []
     for i in range(n):
         ends = [e for t in range(trials) for e in res.reach_end_errors[t * n + i]]
@@ -210,7 +211,7 @@ def check_targets(trainer, record, trials: int, every: int, pd_survival: float) 
     for (stage, n_frozen), idx in _networks(trainer, record):
         pick = [i for k, i in enumerate(idx) if (k + 1) % every == 0 or k == len(idx) - 1]
         figs = behaviour(trainer, trainer.frozen[:n_frozen], [record[i]["genome"] for i in pick],
-                         record[idx[0]]["task"], trials, pd_survival)
+                         trainer.settings.stage_task(stage), trials, pd_survival)
         checked.update({i: f for i, f in zip(pick, figs)})
     return checked
 
@@ -263,7 +264,7 @@ def study_seed(spec, base: TrainSettings, seed: int, arms: list, a, out_dir: str
         # the run's own result: the chosen modules (hierarchy) / the best genome (stopped baseline)
         modules = ctl.modules
         last = modules[-1]
-        final_fig = behaviour(t, modules[:-1], [last.genome], last.task.name, a.final_trials, pd)[0]
+        final_fig = behaviour(t, modules[:-1], [last.genome], last.task, a.final_trials, pd)[0]
         run.update(name=name, baseline=is_baseline, pd_alone_survival=pd, final=final_fig,
                    modules=[{"name": m.name, **network_size(m.genome, t.layout.n_outputs)} for m in modules],
                    scoring_s=round(time.monotonic() - t1, 1), settings=settings.to_dict())

@@ -41,7 +41,7 @@ def probe(spec, threshold: float, stage: str, seed: int, population: int, genera
     task = s.stage_task(stage)
     config = make_neat_config(layout.n_inputs, layout.n_outputs, s.neat_settings(stage))
     evo = Evolution.create(config, seed=derive_seed(seed, stage, "neat"))
-    add_seed_connections(evo, seed_pairs(spec, layout, task, task_inputs(layout, task.name)))
+    add_seed_connections(evo, seed_pairs(spec, layout, task, task_inputs(layout, task)))
     rng = random.Random(seed)
     counts = []
     for _ in range(generations):

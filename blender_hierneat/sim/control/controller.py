@@ -29,14 +29,24 @@ CONTROLLER_FORMAT = "hierneat-controller/1"
 MAX_CONTROLLER_BYTES = 256 * 1024 * 1024
 
 
-def task_inputs(layout: Layout, task_name: str) -> list[str]:
-    """The inputs a module of this task reads: the reach control inputs only for reaching.
+def task_inputs(layout: Layout, task) -> list[str]:
+    """The inputs a module of ``task`` (a TaskSettings, or a task name) reads: the task's ``inputs``
+    patterns if it has them; else every input, the reach control inputs only for reaching.
 
     A module evolved without a control input never learned what it means, so it
     must not see it later when a higher module switches it on."""
-    if task_name == "reaching":
+    from fnmatch import fnmatch
+
+    patterns = None if isinstance(task, str) else task.inputs
+    name = task if isinstance(task, str) else task.name
+    if patterns is not None:
+        chosen = [n for n in layout.inputs if any(fnmatch(n, p) for p in patterns)]
+        if not chosen:
+            raise ValueError(f"task {name}: its inputs {patterns} match none of the controller's inputs")
+        return chosen
+    if name == "reaching":
         return list(layout.inputs)
-    return [name for name in layout.inputs if name not in CONTROL_INPUTS]
+    return [n for n in layout.inputs if n not in CONTROL_INPUTS]
 
 
 @dataclass

@@ -86,6 +86,9 @@ class TaskSettings:
     # starts as "change nothing"): pairs of [input name patterns (fnmatch on the layout's
     # input names), DoF patterns (see match_dofs)]. Evolution tunes and extends them.
     seed_connections: list = field(default_factory=list)
+    # The inputs the module reads: input name patterns (fnmatch on the layout's names). None:
+    # every input except the reach control inputs (all of them for a reaching task).
+    inputs: Optional[list] = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -296,7 +299,12 @@ def default_task(name: str) -> TaskSettings:
     only (not the balance seeds again: mutating them made most reaching offspring fall; nor
     the bias to every joint: with them its first generations re-tuned the posture of the
     modules below instead of moving the arm: seed 1 stayed 0.6-0.7 m from its targets for
-    35 generations, 0.31 m after 10 without them; measured, docs/training.md)."""
+    35 generations, 0.31 m after 10 without them; measured, docs/training.md).
+
+    Reaching reads the reach inputs only (``inputs``): outside a reach phase they are all 0, so
+    its module adds nothing to standing (a hidden node's own bias aside), and it cannot undo
+    standing's balance under pushes (reading every input, seed 2's reaching module cost
+    standing 15-22 points of survival under pushes; measured, docs/training.md)."""
     if name == "posing":
         return TaskSettings(name="posing", seconds=3.0, weights={"rest_pose": 1.0, "rest_pose_end": 2.0},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
@@ -313,7 +321,7 @@ def default_task(name: str) -> TaskSettings:
                                      "reach": 3.0, "torque": 0.5},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
                             pose_dofs=["*", "!@right_arm"], reach=ReachSettings(),
-                            seed_connections=[[REACH_INPUTS, RIGHT_ARM_OUTPUTS]])
+                            seed_connections=[[REACH_INPUTS, RIGHT_ARM_OUTPUTS]], inputs=list(REACH_INPUTS))
     # the reaching arm is free: J (the posed DoFs) leaves it out, as the paper chooses J by task
     raise ValueError(f"unknown task {name!r}; tasks are {', '.join(TASKS)}")
 

@@ -169,7 +169,9 @@ class TrainSettings:
         return next((task for name, task, _ in self.stage_plan() if name == stage), stage)
 
     def stage_task(self, stage: str) -> TaskSettings:
-        return self.task(self.stage_task_name(stage))
+        """The task a stage evolves; a baseline's reads every input (one network for every skill)."""
+        task = self.task(self.stage_task_name(stage))
+        return dataclasses.replace(task, inputs=None) if self.is_baseline_stage(stage) else task
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -393,6 +395,7 @@ _OVERRIDES.update({
     (TaskSettings, "scales"): _Map(OBJECTIVES, _Float(), "objectives"),
     (TaskSettings, "target_pose"): _Map(None, _Float(), "DoFs"),
     (TaskSettings, "pose_dofs"): _Nullable(_List(_Str())),
+    (TaskSettings, "inputs"): _Nullable(_List(_Str())),
     (TaskSettings, "max_com_error"): _Nullable(_Float()),      # None: off
     (NeatSettings, "activations"): _List(_Str()),
 })

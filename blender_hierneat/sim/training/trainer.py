@@ -195,7 +195,7 @@ class Trainer:
                 config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings(stage))
                 self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
                 if s.seed_connections:
-                    allowed = task_inputs(self.layout, task.name)
+                    allowed = task_inputs(self.layout, task)
                     pairs = sorted({p for t in s.stage_seed_tasks(stage)
                                     for p in seed_pairs(self.spec, self.layout, t, allowed)},
                                    key=lambda p: (p[1], -p[0]))
@@ -295,9 +295,13 @@ class Trainer:
                 figures["reach_error_m"] is not None and figures["reach_error_m"] <= targets["reach_error_m"]
                 and figures["reach_falls"] <= targets["reach_falls"])
             if reach_ok:
-                stand_task = task if task.name == "standing" else next(
-                    (m.task for m in self.frozen if m.task.name == "standing"), s.task("standing"))
-                stand_seeds = [derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
+                # reaching must not undo standing: on the very episodes the standing module met its
+                # target on (fresh ones would re-draw a survival near 90 % and fail a module that
+                # changed nothing there about half the time); a baseline, on episodes of its own
+                standing = next((m for m in self.frozen if m.task.name == "standing"), None)
+                stand_task = task if task.name == "standing" else (standing.task if standing else s.task("standing"))
+                stand_seeds = [derive_seed(s.seed, standing.name, "validate", i) if standing else
+                               derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
                 figures.update(standing_figures(self.runner, net, stand_task, stand_seeds, pd_baseline=False))
                 figures["pd_only_standing_survival"] = self._pd_only_survival(stand_task, stand_seeds)
         met = target_met(task.name, figures, targets, trials=n, margin_se=s.target_margin_se)
@@ -325,7 +329,7 @@ class Trainer:
         history = list(self.history)
         if history:
             history[-1] = {**history[-1], "validation": float(scores[i])}
-        return Module(name=stage, task=task, genome=cands[i], inputs=task_inputs(self.layout, task.name),
+        return Module(name=stage, task=task, genome=cands[i], inputs=task_inputs(self.layout, task),
                       neat=self.neat_settings(stage), history=history)
 
     def controller(self, partial: bool = False) -> Controller:
@@ -335,7 +339,7 @@ class Trainer:
             stage, _ = self.settings.stages()[self.stage_index]
             task = self.settings.stage_task(stage)
             modules.append(Module(name=stage, task=task, genome=self.evolution.best_genome,
-                                  inputs=task_inputs(self.layout, task.name), neat=self.neat_settings(stage),
+                                  inputs=task_inputs(self.layout, task), neat=self.neat_settings(stage),
                                   history=list(self.history)))
         return Controller(spec=self.spec, sim=self.sim, layout=self.layout, modules=modules, seed=self.settings.seed,
                           baseline=self.settings.baseline, mjcf_sha256=mjcf_hash(self.xml),
@@ -442,7 +446,7 @@ def local_fitness(runner: EpisodeRunner, frozen: Sequence[Module], genomes: list
     A genome's fitness does not depend on which other genomes share its batch (bitwise),
     so chunks may go anywhere (the Ray worker calls this on its own runner)."""
     net = build_network(runner.layout, frozen, candidates=genomes,
-                        candidate_inputs=task_inputs(runner.layout, task.name))
+                        candidate_inputs=task_inputs(runner.layout, task))
     total = np.zeros(len(genomes))
     for sd in seeds:
         if cancel is not None and cancel.is_set():

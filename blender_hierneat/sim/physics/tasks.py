@@ -303,8 +303,9 @@ def default_task(name: str) -> TaskSettings:
 
     Reaching reads the reach inputs only (``inputs``): outside a reach phase they are all 0, so
     its module adds nothing to standing (a hidden node's own bias aside), and it cannot undo
-    standing's balance under pushes (reading every input, seed 2's reaching module cost
-    standing 15-22 points of survival under pushes; measured, docs/training.md)."""
+    standing's balance under pushes (seed 2, the same 40 pushed episodes at its checks: 82.5 %
+    and 75 % standing with a reaching module that read every input, 92.5 % with one that reads
+    the reach inputs; measured, docs/training.md)."""
     if name == "posing":
         return TaskSettings(name="posing", seconds=3.0, weights={"rest_pose": 1.0, "rest_pose_end": 2.0},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),

@@ -172,3 +172,33 @@ def test_seed_connections_start_every_genome_at_zero():
     x = np.random.default_rng(0).normal(size=(len(genomes), layout.n_inputs))
     out = build_network(layout, [], candidates=genomes, candidate_inputs=task_inputs(layout, "reaching")).activate(x)
     assert np.all(out == 0.0)
+
+
+def test_reaching_reads_only_the_reach_inputs_so_it_adds_nothing_outside_a_reach_phase():
+    from blender_hierneat.sim.control.controller import build_network, task_inputs
+    from blender_hierneat.sim.neat import Evolution, make_neat_config
+    from blender_hierneat.sim.physics.layout import CONTROL_INPUTS, make_layout
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.training.settings import TrainSettings
+    from conftest import DEFAULT_RIG
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    layout = make_layout(spec.dof_names)
+    reaching = default_task("reaching")
+    assert task_inputs(layout, reaching) == list(CONTROL_INPUTS)
+    assert task_inputs(layout, "reaching") == list(layout.inputs)            # a task without inputs: all
+    base = TrainSettings(baseline=True)
+    assert task_inputs(layout, base.stage_task(base.stages()[0][0])) == list(layout.inputs)
+    # genomes with random initial connections from every kind of input (partial_direct 0.5)
+    s = TrainSettings(population=6, neat={"initial_connection": "partial_direct 0.5"})
+    evo = Evolution.create(make_neat_config(layout.n_inputs, layout.n_outputs, s.neat_settings("reaching")), 5)
+    genomes = [g for _, g in evo.genomes()]
+    assert all(any(layout.inputs[-i - 1] not in CONTROL_INPUTS for i, _ in g.connections if i < 0) for g in genomes)
+    x = np.random.default_rng(1).normal(size=(len(genomes), layout.n_inputs))
+    x[:, [layout.index(n) for n in CONTROL_INPUTS]] = 0.0                    # not reaching: all 0
+    net = build_network(layout, [], candidates=genomes, candidate_inputs=task_inputs(layout, reaching))
+    assert np.all(net.activate(x) == 0.0)
+    x[:, layout.index("hand_error:x")] = 1.0
+    assert np.any(net.activate(x) != 0.0)
+    with pytest.raises(ValueError, match="match none"):
+        task_inputs(layout, TaskSettings(name="reaching", seconds=1.0, inputs=["nothing:*"]))

@@ -78,7 +78,10 @@ def reaching_figures(runner: EpisodeRunner, net, task, seeds: Sequence[int], *, 
     sched = [make_schedule(task, runner.control_hz, s, seconds=seconds) for s in seeds]
     res = runner.run(net, len(seeds), task, sched)
     ends = [e for per in res.reach_end_errors for e in per]
+    # the standard error of a median, ~1.2533 sigma / sqrt(n) (for a target's margin, as survival's)
+    se = 1.2533 * float(np.std(ends)) / math.sqrt(len(ends)) if len(ends) > 1 else None
     return {"reach_error_m": round(float(np.median(ends)), 4) if ends else None,
+            "reach_error_se_m": round(se, 4) if se is not None else None,
             "reach_cycles_completed": int(len(ends)),
             "reach_falls": int(np.sum(res.failure != 0)),
             "falls": int(np.sum(res.failure == FAIL_FELL))}
@@ -93,7 +96,8 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
     hierarchy still stands (standing_survival >= target): reaching must not undo standing.
     ``margin_se`` (with ``trials``): a survival must clear its target by that many binomial standard
     errors, sqrt(p (1 - p) / trials), so that a controller judged on a few episodes does not pass
-    by luck (1.0 with 40 trials: 38/40 passes 0.9, 37/40 does not)."""
+    by luck (1.0 with 40 trials: 38/40 passes 0.9, 37/40 does not); a reach error must be below its
+    target by that many standard errors of its median (``reach_error_se_m``, if measured)."""
     t = {**DEFAULT_TARGETS, **(targets or {})}
 
     def survives(p: float) -> bool:
@@ -107,8 +111,10 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
                 and figures["standing_survival"] > figures.get("pd_only_standing_survival", -1.0))
     if task_name == "reaching":
         err = figures["reach_error_m"]
+        spare = margin_se * (figures.get("reach_error_se_m") or 0.0) if trials else 0.0
         stands = survives(figures.get("standing_survival", 1.0))
-        return err is not None and err <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"] and stands
+        return (err is not None and err + spare <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"]
+                and stands)
     raise ValueError(f"no behaviour target for task {task_name!r}")
 
 

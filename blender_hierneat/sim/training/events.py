@@ -130,7 +130,9 @@ def target_line(ev: dict) -> str:
         if k == "margin_se":
             continue
         op = ">=" if k == "standing_survival" else "<="
-        spare = f" + {target['margin_se']:g} s.e." if k == "standing_survival" and target.get("margin_se") else ""
+        spare = ""
+        if k in ("standing_survival", "reach_error_m") and target.get("margin_se"):
+            spare = f" {'+' if k == 'standing_survival' else '-'} {target['margin_se']:g} s.e."
         if k not in figs:      # e.g. reaching's standing episodes, skipped while the reach misses
             parts.append(f"{k} not measured (target {op} {v}{spare})")
         else:

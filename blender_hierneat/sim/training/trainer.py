@@ -291,9 +291,8 @@ class Trainer:
             if task.name == "reaching":
                 figures.update(reaching_figures(self.runner, net, task, seeds))
                 target.update(reach_error_m=targets["reach_error_m"], reach_falls=targets["reach_falls"])
-            reach_ok = task.name != "reaching" or (
-                figures["reach_error_m"] is not None and figures["reach_error_m"] <= targets["reach_error_m"]
-                and figures["reach_falls"] <= targets["reach_falls"])
+            reach_ok = task.name != "reaching" or target_met(       # the reach part of the target
+                "reaching", {**figures, "standing_survival": 1.0}, targets, trials=n, margin_se=s.target_margin_se)
             if reach_ok:
                 # reaching must not undo standing: on the very episodes the standing module met its
                 # target on (fresh ones would re-draw a survival near 90 % and fail a module that

@@ -667,7 +667,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "as the shipped controller; quick: a toy budget (population 40, 6 generations a module)")
     p.add_argument("--seed", type=_seed_arg, default=1)
     p.add_argument("--workers", type=_at_least(0), default=0)
-    p.add_argument("--trials", type=_positive_int, default=20)
+    p.add_argument("--trials", type=_positive_int, default=100,
+                   help="evaluation episodes per figure (default 100: 20 left a survival near 90 %% within a coin toss)")
     p.add_argument("--no-baseline", action="store_true", help="skip the baseline run")
     p.set_defaults(func=cmd_demo)
 

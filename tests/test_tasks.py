@@ -200,5 +200,20 @@ def test_reaching_reads_only_the_reach_inputs_so_it_adds_nothing_outside_a_reach
     assert np.all(net.activate(x) == 0.0)
     x[:, layout.index("hand_error:x")] = 1.0
     assert np.any(net.activate(x) != 0.0)
+    # and with hidden nodes: they have no bias in a reaching module, so 0 in is still 0 out
+    reach_neat = s.neat_settings("reaching")
+    assert reach_neat.bias_init_stdev == reach_neat.bias_mutate_rate == reach_neat.bias_replace_rate == 0.0
+    config = make_neat_config(layout.n_inputs, layout.n_outputs, reach_neat)
+    evo = Evolution.create(config, 6)
+    grown = []
+    for _, g in evo.genomes():
+        for _ in range(6):
+            g.mutate_add_node(config.genome_config)
+            g.mutate(config.genome_config)
+        grown.append(g)
+    assert any(len(g.nodes) > layout.n_outputs for g in grown)
+    x[:, layout.index("hand_error:x")] = 0.0
+    net = build_network(layout, [], candidates=grown, candidate_inputs=task_inputs(layout, reaching))
+    assert np.all(net.activate(x) == 0.0)
     with pytest.raises(ValueError, match="match none"):
         task_inputs(layout, TaskSettings(name="reaching", seconds=1.0, inputs=["nothing:*"]))

@@ -55,9 +55,14 @@ TRAINING_NEAT = {
 # to ~1. From the same frozen posing and standing (seed 1; docs/training.md): at 0.03 (the other
 # modules' rate) its reach error was still 0.60 m after 20 generations; at 0.1 it met its target
 # at generation 35 (4.0 cm, standing 95 %); at 0.25 it was faster at first (0.10 m at 10) and
-# slower to finish (0.075 m at 25). The baseline (one network for every skill) gets TRAINING_NEAT
-# alone, as before: "baseline" is its key here, not its final task's.
-MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01}, "reaching": {"weight_mutate_rate": 0.1}}
+# slower to finish (0.075 m at 25). Its hidden nodes have no bias (the "reach" input, 1 while
+# reaching, is its bias): with only the reach inputs read (TaskSettings.inputs), all 0 outside a
+# reach phase, the module then adds exactly 0 there, so it cannot undo standing (seed 3: a hidden
+# node's bias alone cost standing 1 of its 40 check episodes). The baseline (one network for every
+# skill) gets TRAINING_NEAT alone, as before: "baseline" is its key here, not its final task's.
+MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01},
+               "reaching": {"weight_mutate_rate": 0.1,
+                            "bias_init_stdev": 0.0, "bias_mutate_rate": 0.0, "bias_replace_rate": 0.0}}
 BASELINE_KEY = "baseline"
 
 

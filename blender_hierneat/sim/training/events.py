@@ -131,7 +131,9 @@ def target_line(ev: dict) -> str:
             continue
         op = ">=" if k == "standing_survival" else "<="
         spare = ""
-        if k in ("standing_survival", "reach_error_m") and target.get("margin_se"):
+        # a reaching target's "still stands" has no margin (standing's own check had it)
+        if k in ("standing_survival", "reach_error_m") and target.get("margin_se") and not (
+                k == "standing_survival" and "reach_error_m" in target):
             spare = f" {'+' if k == 'standing_survival' else '-'} {target['margin_se']:g} s.e."
         if k not in figs:      # e.g. reaching's standing episodes, skipped while the reach misses
             parts.append(f"{k} not measured (target {op} {v}{spare})")

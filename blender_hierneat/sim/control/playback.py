@@ -113,8 +113,8 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
         err = figures["reach_error_m"]
         spare = margin_se * (figures.get("reach_error_se_m") or 0.0) if trials else 0.0
         # "still stands" without the margin: standing's own check cleared it, and a module that adds
-        # nothing there still shifts the last bits of the merged sums, which re-draws a pushed
-        # episode near its edge (seed 1: 38/40 at standing's check, 37/40 on the same episodes)
+        # nothing there still changed one edge episode (seed 1: 38/40 at standing's check, 37/40 on
+        # the same episodes; most likely the merged sums' last bits)
         stands = figures.get("standing_survival", 1.0) >= t["standing_survival"]
         return (err is not None and err + spare <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"]
                 and stands)

@@ -37,8 +37,9 @@ def test_reach_map_marks_the_trained_range_and_is_closer_inside(ctl):
     inside = [c for c in m["cells"] if c["inside"]]
     outside = [c for c in m["cells"] if not c["inside"]]
     assert len(inside) == 1 and len(outside) == 1 and outside[0]["distance_m"] == 1.2
-    # a target 1.2 m from the shoulder is out of the arm's reach (about 0.6 m): the hand stays far from it
-    assert outside[0]["error_m"] > 0.4
+    # a target 1.2 m from the shoulder is out of the arm's reach (0.66 m): leaning towards it (the shoulder
+    # moves; today's controller gets within 0.34 m) the hand still stays far from it
+    assert outside[0]["error_m"] > 0.15 and outside[0]["error_m"] > 3 * inside[0]["error_m"]
     assert inside[0]["error_m"] < outside[0]["error_m"]
     s = reach_summary(m["cells"])
     assert s["inside"]["targets"] == 1 and s["inside"]["median_m"] == pytest.approx(inside[0]["error_m"], abs=1e-4)

@@ -86,7 +86,10 @@ def test_the_real_timer_advances_the_progress(session):
     assert session["train_state"] == "DONE", session["train_message"]
     running = [p for p in session["progress"] if p[1] == "RUNNING"]
     seen = {(p[2], p[3]) for p in running}
-    assert {("posing", 1), ("standing", 1)} <= seen, seen
+    # each module was shown past its first generation (which generations the timer catches depends on
+    # the machine's speed: an idle one finished standing's generation 1 between two ticks)
+    for module in ("posing", "standing"):
+        assert any(m == module and g >= 1 for m, g in seen), seen
     fractions = [p[5] for p in session["progress"] if p[2] is not None]
     assert fractions == sorted(fractions) and any(0 < f < 1 for f in fractions) and fractions[-1] == 1.0
     assert session["draws_during_training"] > 0             # the HierNEAT tab was on screen and drawn

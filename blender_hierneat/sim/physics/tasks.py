@@ -294,16 +294,16 @@ def match_dofs(spec, patterns) -> list:
 def default_task(name: str) -> TaskSettings:
     """The defaults for one module: posing < standing < reaching, each adding objectives.
 
-    Seed connections (weight 0): posing, the bias to every joint; standing, the bias and
-    the balance sensors to the legs and trunk; reaching, the reach inputs to the right arm
+    Seed connections (weight 0): posing, the bias to every joint; standing, the bias to every
+    joint and the balance sensors to the legs and trunk; reaching, the reach inputs to the right arm
     only (not the balance seeds again: mutating them made most reaching offspring fall; nor
     the bias to every joint: with them its first generations re-tuned the posture of the
     modules below instead of moving the arm: seed 1 stayed 0.6-0.7 m from its targets for
     35 generations, 0.31 m after 10 without them; measured, docs/training.md).
 
     Reaching reads the reach inputs only (``inputs``): outside a reach phase they are all 0, so
-    its module adds nothing to standing (a hidden node's own bias aside), and it cannot undo
-    standing's balance under pushes (seed 2, the same 40 pushed episodes at its checks: 82.5 %
+    its module adds nothing to standing (its hidden nodes have no bias: training.settings'
+    MODULE_NEAT) and cannot undo standing's balance under pushes (seed 2, the same 40 pushed episodes at its checks: 82.5 %
     and 75 % standing with a reaching module that read every input, 92.5 % with one that reads
     the reach inputs; measured, docs/training.md)."""
     if name == "posing":

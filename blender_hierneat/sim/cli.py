@@ -174,7 +174,8 @@ def cmd_demo(args) -> int:
                 return 1
             walls[label] = time.monotonic() - t0
             paths[label] = (ctl_path, os.path.join(out, f"events_{label}.jsonl"))
-            gens = sum(1 for line in open(paths[label][1], encoding="utf-8") if '"type": "generation"' in line)
+            with open(paths[label][1], encoding="utf-8") as fh:
+                gens = sum(1 for line in fh if '"type": "generation"' in line)
             print(f"[3] trained baseline (one network, {gens} generations) beside it on {max(1, cores - own)} "
                   f"thread(s), stopped at the first generation end after the hierarchy's {walls['hierarchical']:.0f} s "
                   f"(at {walls[label]:.0f} s): {ctl_path}")

@@ -3,6 +3,7 @@ trained a little (posing + standing) and measured, next to the default humanoid.
 
     nice -n 10 .venv/bin/python benchmarks/bench_rigs.py [--rigs default,rigify,mixamo,humanoid_150cm,humanoid_210cm]
         [--population 40] [--generations 12] [--trials 20] [--seed 1] [--workers 2] [--json] [--out DIR]
+        [--settings FILE]
 
 Rigs: ``default`` (the shipped humanoid16.json), ``rigify`` (Rigify's Basic Human metarig,
 generated), ``mixamo`` (a Mixamo-style FBX import: rotated 90 degrees about X, scale 0.01,
@@ -84,16 +85,18 @@ def export_with_bpy(names: list, folder: str) -> dict:
 
 
 def train_and_measure(spec, *, population: int, generations: int, trials: int, seed: int, workers: int,
-                      events_path: str, controller_path: str = "") -> dict:
-    """Posing + standing trained on ``spec`` (the controller written to ``controller_path`` if given);
-    standing survival as ``evaluate`` measures it, with both modules and with posing alone."""
+                      events_path: str, controller_path: str = "", settings_path: str = "") -> dict:
+    """Posing + standing trained on ``spec`` (the controller written to ``controller_path`` if given;
+    ``settings_path``: a TrainSettings overrides file, as for ``train --settings``); standing
+    survival as ``evaluate`` measures it, with both modules and with posing alone."""
     from blender_hierneat.sim.control.playback import controller_network, standing_figures
     from blender_hierneat.sim.physics.episodes import EpisodeRunner
     from blender_hierneat.sim.training.events import EventLog
-    from blender_hierneat.sim.training.trainer import Trainer, TrainSettings
+    from blender_hierneat.sim.training.jobs import train_request
+    from blender_hierneat.sim.training.trainer import Trainer
 
-    settings = TrainSettings(modules=["posing", "standing"], population=population, seed=seed,
-                             generations={"posing": generations, "standing": generations})
+    settings = train_request(modules=["posing", "standing"], population=population, seed=seed,
+                             generations=generations, settings_path=settings_path).train_settings()
     t0 = time.perf_counter()
     events = EventLog(events_path, progress=False)
     try:
@@ -130,6 +133,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     ap.add_argument("--out", default="", help="folder for the exported rigs (default: a temporary one)")
+    ap.add_argument("--settings", default="", help="JSON file of TrainSettings overrides (as for train --settings)")
     args = ap.parse_args(argv)
     try:
         os.nice(max(0, 10 - os.nice(0)))      # nice 10 (not more when started under `nice -n 10`)
@@ -168,7 +172,8 @@ def main(argv=None) -> int:
         row.update(train_and_measure(spec, population=args.population, generations=args.generations,
                                      trials=args.trials, seed=args.seed, workers=args.workers,
                                      events_path=events,
-                                     controller_path=os.path.join(folder, f"{name}_controller.json")))
+                                     controller_path=os.path.join(folder, f"{name}_controller.json"),
+                                     settings_path=args.settings))
         row["target"] = TARGET.get(name, TARGET_OTHER)
         row["meets_target"] = row["standing_survival"] >= row["target"]
         rows.append(row)
@@ -177,7 +182,7 @@ def main(argv=None) -> int:
               f"trained in {row['train_s']} s", file=sys.stderr, flush=True)
     load = os.getloadavg()
     result = {"population": args.population, "generations": args.generations, "trials": args.trials,
-              "seed": args.seed, "workers": args.workers, "load_average": [round(x, 2) for x in load], "rigs": rows}
+              "seed": args.seed, "settings": args.settings, "workers": args.workers, "load_average": [round(x, 2) for x in load], "rigs": rows}
     if args.json:
         print(json.dumps(result, indent=1))
         return 0

@@ -182,7 +182,8 @@ def main(argv=None) -> int:
               f"trained in {row['train_s']} s", file=sys.stderr, flush=True)
     load = os.getloadavg()
     result = {"population": args.population, "generations": args.generations, "trials": args.trials,
-              "seed": args.seed, "settings": args.settings, "workers": args.workers, "load_average": [round(x, 2) for x in load], "rigs": rows}
+              "seed": args.seed, "settings": args.settings, "workers": args.workers,
+              "load_average": [round(x, 2) for x in load], "rigs": rows}
     if args.json:
         print(json.dumps(result, indent=1))
         return 0

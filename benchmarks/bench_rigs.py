@@ -143,6 +143,12 @@ def main(argv=None) -> int:
     unknown = [n for n in names if n not in RIGS]
     if unknown:
         ap.error(f"unknown rig(s) {', '.join(unknown)}; rigs are {', '.join(RIGS)}")
+    if args.settings:
+        from blender_hierneat.sim.training.jobs import train_request
+        try:        # a bad settings file is one line before any rig is built
+            train_request(modules=["posing", "standing"], settings_path=args.settings).train_settings()
+        except (ValueError, OSError) as exc:
+            ap.error(f"--settings: {exc}")
     folder = args.out or tempfile.mkdtemp(prefix="bench_rigs_")
     os.makedirs(folder, exist_ok=True)
 

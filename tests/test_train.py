@@ -34,10 +34,17 @@ def tiny(modules=("posing", "standing"), gens=2, **kw):
                          final_candidates=2, final_episodes=2, tasks=tasks, **kw)
 
 
+def plain():
+    """tiny() without target checks: with 3 validation episodes of 2 s the standing module that adds
+    nothing can win the cap's check (see _best_checked), and the tests of ``trained`` need a
+    standing module that acts."""
+    return tiny(stop_at_targets=False)
+
+
 @pytest.fixture(scope="module")
 def trained(spec, tmp_path_factory):
     d = tmp_path_factory.mktemp("run")
-    t = Trainer(spec, tiny(), workers=1, events=EventLog(str(d / "events.jsonl"), progress=False),
+    t = Trainer(spec, plain(), workers=1, events=EventLog(str(d / "events.jsonl"), progress=False),
                 checkpoint_dir=str(d / "ck"))
     ctl = t.run()
     path = d / "controller.json"
@@ -69,7 +76,7 @@ def test_events_stream(trained):
 
 def test_same_controller_with_1_and_2_workers(spec, trained):
     _, ctl1, _, _ = trained
-    ctl2 = Trainer(spec, tiny(), workers=2).run()
+    ctl2 = Trainer(spec, plain(), workers=2).run()
     assert ctl1.to_json() == ctl2.to_json()
 
 
@@ -85,7 +92,7 @@ def test_resume_continues_exactly(spec, trained, tmp_path):
 
     from blender_hierneat.sim.training.trainer import Cancelled
 
-    trainer = Trainer(spec, tiny(), workers=1, events=StopAfter(progress=False), checkpoint_dir=str(tmp_path))
+    trainer = Trainer(spec, plain(), workers=1, events=StopAfter(progress=False), checkpoint_dir=str(tmp_path))
     with pytest.raises(Cancelled):
         trainer.run()
     resumed = Trainer.resume(spec, str(tmp_path), workers=2)
@@ -139,6 +146,127 @@ def test_an_early_stop_is_the_same_with_2_workers_and_resumed(spec, stopped_earl
     resumed = Trainer.resume(spec, str(tmp_path), workers=2)
     assert resumed.stage_index == 0 and resumed.evolution.generation == 2
     assert resumed.run().to_json() == straight.to_json()
+
+
+@pytest.fixture(scope="module")
+def missed(spec, tmp_path_factory):
+    """Posing alone with a target it cannot meet (RMS 0): checks at generations 2 and 4, the cap at 6."""
+    d = tmp_path_factory.mktemp("missed")
+    settings = tiny(modules=("posing",), gens=6, check_every=2, targets={"posing_rms_rad": 0.0})
+    t = Trainer(spec, settings, workers=1, events=EventLog(str(d / "events.jsonl"), progress=False))
+    return settings, t.run(), read_events(str(d / "events.jsonl"))[0]
+
+
+def test_a_missed_target_ships_the_best_checked_choice(missed):
+    settings, ctl, events = missed
+    checks = [e for e in events if e["type"] == "target_check"]
+    regular = [e for e in checks if "choice" not in e]
+    null = [e for e in checks if e.get("choice") == "adds nothing"]
+    assert [e["generation"] for e in regular] == [2, 4, 6] and [e["generation"] for e in null] == [6]
+    assert not any(e["met"] for e in checks)
+    rms = {e["generation"]: e["figures"]["posing_rms_rad"] for e in regular}
+    best = min(rms.values())
+    best_gen = min(g for g in rms if rms[g] == best)        # ties: the earliest best is kept
+    null_rms = null[0]["figures"]["posing_rms_rad"]
+    (done,) = [e for e in events if e["type"] == "module_done"]
+    posing = ctl.modules[0]
+    shipped = posing.history[-1]["target_check"]["figures"]["posing_rms_rad"]
+    assert done["figures"]["posing_rms_rad"] == shipped == min(best, null_rms)
+    assert done["generations_run"] == 6 and len(posing.history) == 6
+    from blender_hierneat.sim.training.events import target_line
+
+    if null_rms < best:
+        assert done["kept"]["choice"] == "adds nothing"
+    elif best_gen != 6:
+        assert done["kept"] == {"generation": best_gen, "choice": "best check"}
+        assert f"kept generation {best_gen}'s choice" in target_line(done)
+    else:
+        assert "kept" not in done
+
+
+def test_a_missed_target_is_the_same_resumed_after_a_check(spec, missed, tmp_path):
+    settings, straight, _ = missed
+
+    class StopAfter(EventLog):
+        def emit(self, type_, **f):
+            ev = super().emit(type_, **f)
+            if type_ == "generation" and f["generation"] == 3:
+                trainer.cancel_requested.set()     # after the check at 2: its best choice is in the checkpoint
+            return ev
+
+    from blender_hierneat.sim.training.trainer import Cancelled
+
+    trainer = Trainer(spec, TrainSettings.from_dict(settings.to_dict()), workers=1,
+                      events=StopAfter(progress=False), checkpoint_dir=str(tmp_path))
+    with pytest.raises(Cancelled):
+        trainer.run()
+    saved = json.loads((tmp_path / "checkpoint.json").read_text())
+    assert saved["best_check"]["generation"] == 2 and saved["evolution"] is not None
+    resumed = Trainer.resume(spec, str(tmp_path), workers=2)
+    assert resumed.best_check == saved["best_check"]
+    assert resumed.run().to_json() == straight.to_json()
+
+
+class FakedStandingChecks(Trainer):
+    """Standing's checks say ``survival(generation, null)`` (null: the module with every weight 0);
+    the genome of each checked choice is recorded."""
+    survival = None
+
+    def check_target(self, stage, module):
+        check = super().check_target(stage, module)
+        if stage == "standing":
+            null = all(c.weight == 0.0 for c in module.genome.connections.values())
+            gen = self.evolution.generation
+            if not null:
+                self.checked[gen] = json.dumps(module.to_dict(self.config_of(module))["genome"], sort_keys=True)
+            check = {**check, "met": False,
+                     "figures": {**check["figures"], "standing_survival": type(self).survival(gen, null)}}
+        return check
+
+    def config_of(self, module):
+        from blender_hierneat.sim.neat.genome import make_neat_config
+
+        return make_neat_config(self.layout.n_inputs, self.layout.n_outputs, module.neat)
+
+
+def faked_run(spec, tmp_path, survival):
+    cls = type("Faked", (FakedStandingChecks,), {"survival": staticmethod(survival)})
+    events_path = tmp_path / "events.jsonl"
+    t = cls(spec, tiny(gens=3, check_every=1), workers=1, events=EventLog(str(events_path), progress=False))
+    t.checked = {}
+    ctl = t.run()
+    events, _ = read_events(str(events_path))
+    return t, ctl, [e for e in events if e["type"] == "module_done"][1]
+
+
+def test_a_module_that_does_worse_than_none_ships_adding_nothing(spec, tmp_path):
+    """Faked checks: the hierarchy without standing survives more often on the validation episodes
+    than every trained choice. Standing ships with every weight 0, adds exactly 0 to the hierarchy's
+    outputs, and the module_done event and its line say so."""
+    t, ctl, done = faked_run(spec, tmp_path, lambda gen, null: 0.9 if null else 0.5 - 0.01 * gen)
+    standing = ctl.modules[1]
+    assert standing.genome.connections and all(c.weight == 0.0 for c in standing.genome.connections.values())
+    assert done["kept"]["choice"] == "adds nothing" and done["figures"]["standing_survival"] == 0.9
+    assert done["kept"]["trained_figures"]["standing_survival"] == 0.49     # the best check, generation 1
+    from blender_hierneat.sim.training.events import target_line
+
+    assert "it ships adding nothing" in target_line(done)
+    x = np.random.default_rng(0).normal(size=(3, ctl.layout.n_inputs))
+    on = build_network(ctl.layout, ctl.modules, copies=3).activate(x)
+    off = build_network(ctl.layout, ctl.modules, enabled=[True, False], copies=3).activate(x)
+    assert np.array_equal(on, off) and np.any(on != 0.0)
+
+
+def test_a_missed_target_ships_the_best_check_not_the_last(spec, tmp_path):
+    """Faked checks: standing's choice at generation 1 validates best (0.6; 0.5 at 2 and 3, the
+    module without weights 0.1). That genome (not the cap's, another one) ships, and the event
+    names its generation."""
+    t, ctl, done = faked_run(spec, tmp_path, lambda gen, null: 0.1 if null else (0.6 if gen == 1 else 0.5))
+    assert sorted(t.checked) == [1, 2, 3] and t.checked[1] != t.checked[3]
+    standing = ctl.modules[1]
+    assert json.dumps(standing.to_dict(t.config_of(standing))["genome"], sort_keys=True) == t.checked[1]
+    assert done["kept"] == {"generation": 1, "choice": "best check"} and done["figures"]["standing_survival"] == 0.6
+    assert standing.history[-1]["target_check"]["figures"]["standing_survival"] == 0.6 and len(standing.history) == 3
 
 
 def test_controller_round_trip_and_bitwise_playback(trained):

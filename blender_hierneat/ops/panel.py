@@ -22,7 +22,7 @@ from .pushes import draw_pushes
 from .deps import draw_wrapped, wrap_width  # noqa: F401 - wrap_width: the tests measure labels with it
 from .props import MODULES
 from .rig_extract import armature_of
-from .training import module_history
+from .training import module_history, module_targets
 
 
 def _browser_path(path: str) -> str:
@@ -149,8 +149,12 @@ def draw_job(box: bpy.types.UILayout, context: bpy.types.Context, job) -> None:
     done = _finished_modules(job)
     if done:
         sub = box.column(align=True)
+        targets = module_targets()
         for name, gens, best in done:
-            sub.label(text=f"{name}: {gens} gen, {_number(best)}", icon="CHECKMARK")
+            met, verdict = targets.get(name, (True, ""))
+            sub.label(text=f"{name}: {gens} gen, {_number(best)}", icon="CHECKMARK" if met else "INFO")
+            if verdict:
+                draw_wrapped(sub, context, verdict, icon="BLANK1")
             line = sparkline([b for _, b, _ in history.get(name, [])], wrap_width(context) - 4)
             if len(line) >= 2:
                 sub.label(text=line, icon="BLANK1")

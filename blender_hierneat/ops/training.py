@@ -30,6 +30,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, Po
 
 from ..sim.neat.genome import ControllerError
 from ..sim.training import jobs
+from ..sim.training.events import target_summary
 from ..sim.util.jsonio import USER_ERRORS
 from . import deps, preview
 from .props import BLEND_RELATIVE, import_options
@@ -43,6 +44,8 @@ _active_scene: str = ""                     # the scene that started it (gets it
 # module -> [(generation, best, fitness max)] of the followed job, each entry from its own event
 # (one poll can hold one module's last generation and the next one's first)
 _history: dict = {}
+# module -> (target met, its verdict in a few words) of the followed job's finished modules
+_targets: dict = {}
 _last_redraw = 0.0
 _active_armature: str = ""                  # the armature the followed job was read from (live preview)
 CANCELLING_MESSAGE = "cancelling: the worker saves the best controller so far"
@@ -97,11 +100,18 @@ def module_history() -> dict:
     return _history
 
 
+def module_targets() -> dict:
+    """``{module: (met, verdict)}`` of the followed job's finished modules whose targets were checked."""
+    return _targets
+
+
 def _record(st: jobs.JobStatus) -> None:
     for ev in st.events:
         if ev.get("type") == "generation" and ev.get("module"):
             _history.setdefault(ev["module"], []).append(
                 (int(ev.get("generation", 0)) + 1, ev.get("best"), ev.get("fitness_max")))
+        elif ev.get("type") == "module_done" and ev.get("module") and "target_met" in ev:
+            _targets[ev["module"]] = (bool(ev["target_met"]), target_summary(ev))
 
 
 def _sync(wm: bpy.types.WindowManager, job: jobs.Job, st: jobs.JobStatus) -> None:
@@ -331,6 +341,7 @@ def _follow(context: bpy.types.Context, job: jobs.Job) -> None:
     global _active, _active_scene
     _active, _active_scene = job, context.scene.name
     _history.clear()
+    _targets.clear()
     for stage, seconds in job.stage_seconds.items():      # a resumed job: generations before the resume
         for i, _ in enumerate(seconds):
             _history.setdefault(stage, []).append((i + 1, None, None))

@@ -133,7 +133,8 @@ def test_finished_modules_each_from_their_own_events():
     training._history.clear()
     st = type("S", (), {})()
     st.events = [{"type": "generation", "module": "posing", "generation": 2, "generations": 3, "best": 410.5},
-                 {"type": "module_done", "module": "posing"},
+                 {"type": "module_done", "module": "posing", "generations_run": 3, "target_met": False,
+                  "kept": {"generation": 2, "choice": "best check"}},
                  {"type": "generation", "module": "standing", "generation": 0, "generations": 3, "best": 90.0}]
     training._record(st)
     job = bpy.context.window_manager.hierneat_job
@@ -143,7 +144,10 @@ def test_finished_modules_each_from_their_own_events():
     panel.draw_training(RecordingLayout(log), bpy.context)
     labels = [x[1] for x in log if x[0] == "label"]
     assert "posing: 3 gen, 410.5" in labels and "Generation 1/3" in labels and "Best 90.0" in labels
+    # the module's verdict under it, whole at the default sidebar width (each label is checked to fit)
+    assert "target missed in 3 generations; kept generation 2's choice" in " ".join(labels)
     training._history.clear()
+    training._targets.clear()
 
 
 def test_playback_section_shows_only_the_controllers_modules(tmp_path):

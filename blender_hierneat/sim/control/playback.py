@@ -121,6 +121,26 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
     raise ValueError(f"no behaviour target for task {task_name!r}")
 
 
+def target_rank(task_name: str, figures: dict, targets: Optional[dict] = None) -> tuple:
+    """How near ``figures`` come to a module's behaviour target, as a tuple (larger is better), so
+    that choices validated on the same episodes can be compared when none meets the target.
+
+    posing: the lower RMS. standing: the higher survival. reaching: a reach part that meets its
+    target first, then the higher survival (reaching must not undo standing), then the smaller
+    reach error and the fewer falls."""
+    t = {**DEFAULT_TARGETS, **(targets or {})}
+    if task_name == "posing":
+        return (-figures["posing_rms_rad"],)
+    if task_name == "standing":
+        return (figures["standing_survival"],)
+    if task_name == "reaching":
+        err = figures.get("reach_error_m")
+        err = math.inf if err is None else err
+        reach_ok = err <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"]
+        return (int(reach_ok), figures.get("standing_survival", -1.0), -err, -figures["reach_falls"])
+    raise ValueError(f"no behaviour target for task {task_name!r}")
+
+
 def evaluate_controller(ctl: Controller, *, enabled: Optional[Sequence[str]] = None, trials: int = 20,
                         seed: int = 12345, standing_seconds: float = 10.0, reach_cycles: int = 3,
                         workers: int = 0, include_pd_baseline: bool = True) -> dict:

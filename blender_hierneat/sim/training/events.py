@@ -2,8 +2,10 @@
 
 Types: start, generation (module, generation, best, mean, species, evaluations,
 seconds, elapsed), target_check (module, generation, met, figures, target,
-generations_run), checkpoint (path), module_done (module, best, generations_run and,
-when targets are checked, target_met, target, figures), done (controller), error
+generations_run, and choice "adds nothing" for the check of the module with every weight 0
+at a cap whose target was missed), checkpoint (path), module_done (module, best, generations_run and,
+when targets are checked, target_met, target, figures, and kept when a missed target shipped
+an earlier check's choice or a module that adds nothing), done (controller), error
 (message), cancelled.
 """
 
@@ -143,7 +145,28 @@ def target_line(ev: dict) -> str:
         parts.append(f"PD alone {figs['pd_only_standing_survival']}")
     verdict = "target met at generation" if ev.get("target_met") else "target NOT met in"
     n = ev.get("generations_run")
+    kept = ev.get("kept") or {}
+    if kept.get("choice") == "best check":
+        parts.append(f"kept generation {kept.get('generation')}'s choice, the best of its checks")
+    elif kept.get("choice") == "adds nothing":
+        parts.append("its trained choices did worse than the modules before it alone: it ships adding nothing")
     return f"{ev['module']}: {verdict} {n}{'' if ev.get('target_met') else ' generations'} ({', '.join(parts)})"
+
+
+def target_summary(ev: dict) -> str:
+    """A module_done event's verdict in a few words, for the panel: "target met at generation 10",
+    "target missed in 50 generations; kept generation 35's choice" or "...; adds nothing"."""
+    n = ev.get("generations_run")
+    if ev.get("target_met"):
+        text = f"target met at generation {n}"
+    else:
+        text = f"target missed in {n} generations"
+    kept = ev.get("kept") or {}
+    if kept.get("choice") == "best check":
+        text += f"; kept generation {kept.get('generation')}'s choice"
+    elif kept.get("choice") == "adds nothing":
+        text += "; it adds nothing (the modules before it did better alone)"
+    return text
 
 
 def read_events(path: str, offset: int = 0) -> tuple[list[dict], int]:

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..control.controller import Controller, Module, build_network, mjcf_hash, task_inputs
 from ..control.playback import (DEFAULT_TARGETS, ZeroNet, posing_figures, reaching_figures, standing_figures,
-                               target_met)
+                               target_met, target_rank)
 from ..physics.episodes import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
 from .events import EventLog, JobReporter
 from ..physics.layout import make_layout
@@ -144,6 +144,9 @@ class Trainer:
         self.evolution: Optional[Evolution] = None
         self.history: list[dict] = []
         self.final_pool: list = []          # the last evaluated generation's best genomes
+        # the running module's best checked choice so far (see _best_checked): generation, check,
+        # genome (dict), history; JSON, kept in checkpoints
+        self.best_check: Optional[dict] = None
         self._pd_cache: dict = {}           # PD-alone survival on validation episodes
 
     @property
@@ -218,6 +221,8 @@ class Trainer:
                     if check is not None:
                         best.history[-1] = {**best.history[-1], "target_check": check}
                         self.reporter.target_checked(stage, gen, check, seconds=time.monotonic() - t0)
+                        if not check["met"]:
+                            best, check = self._best_checked(stage, best, check, at_cap)
                     if at_cap or check["met"]:
                         break
                 stats = self.evolution.run_generation(fit)
@@ -230,10 +235,13 @@ class Trainer:
                                               evaluations=s.population * s.episodes)
                 self.save_checkpoint()
             self.frozen.append(best)
+            self.best_check = None
             done = {"module": stage, "best": best.history[-1]["best"] if best.history else None,
                     "validation": best.history and best.history[-1].get("validation"), "generations_run": gen}
             if check is not None:
                 done.update(target_met=check["met"], target=check["target"], figures=check["figures"])
+                if best.history and "kept" in best.history[-1]:
+                    done["kept"] = best.history[-1]["kept"]
             self.reporter.module_done(**done)
             self.stage_index += 1
             self.evolution = None
@@ -307,6 +315,46 @@ class Trainer:
         return {"met": bool(met), "figures": figures, "target": target,
                 "generations_run": self.evolution.generation}
 
+    def _best_checked(self, stage: str, best: Module, check: dict, at_cap: bool) -> tuple[Module, dict]:
+        """The module's choice when ``check`` (of ``best``) missed its target.
+
+        Every check's choice is measured on the same validation episodes, so they compare: the best
+        of them so far is kept (in checkpoints too). At the cap, the module ships that best check's
+        choice, or, if the hierarchy does better without this module on those episodes, a module that
+        adds nothing (every connection weight 0): a module never ships worse than not having it
+        (measured: standing's choice swung 0.45 -> 0.575 -> 0.40 between checks on a Mixamo rig)."""
+        targets = {**DEFAULT_TARGETS, **self.settings.targets}
+        task, gen = best.task, self.evolution.generation
+        config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, best.neat)
+
+        def rank(c: dict) -> tuple:
+            return target_rank(task.name, c["figures"], targets)
+
+        if self.best_check is None or rank(check) > rank(self.best_check["check"]):
+            self.best_check = {"generation": gen, "check": check,
+                               "genome": genome_to_dict(best.genome, config), "history": best.history}
+        if not at_cap:
+            return best, check
+        kept = self.best_check
+        if kept["generation"] != gen:
+            last = {**best.history[-1], "target_check": kept["check"],
+                    "kept": {"generation": kept["generation"], "choice": "best check"}}
+            best = dataclasses.replace(best, genome=genome_from_dict(kept["genome"], config),
+                                       history=[*best.history[:-1], last])
+            check = {**kept["check"], "generations_run": gen}
+        null = dataclasses.replace(best, genome=copy.deepcopy(best.genome))
+        for c in null.genome.connections.values():
+            c.weight = 0.0
+        t0 = time.monotonic()
+        null_check = self.check_target(stage, null)
+        self.reporter.target_checked(stage, gen, {**null_check, "choice": "adds nothing"},
+                                     seconds=time.monotonic() - t0)
+        if rank(null_check) > rank(check):
+            null.history = [*best.history[:-1], {**best.history[-1], "target_check": null_check, "kept": {
+                "generation": gen, "choice": "adds nothing", "trained_figures": check["figures"]}}]
+            return null, null_check
+        return best, check
+
     def _pd_only_survival(self, task: TaskSettings, seeds: Sequence[int]) -> float:
         key = (json.dumps(task.to_dict(), sort_keys=True, default=str), tuple(seeds))
         if key not in self._pd_cache:   # the same episodes at every check: measured once
@@ -357,6 +405,7 @@ class Trainer:
             "history": self.history,
             "evolution": self.evolution.to_dict() if self.evolution is not None else None,
             "final_pool": [genome_to_dict(g, config) for g in self.final_pool],
+            "best_check": self.best_check,
         }
 
     def save_checkpoint(self) -> Optional[str]:
@@ -434,6 +483,15 @@ class Trainer:
             config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings(stage))
             self.evolution = Evolution.from_dict(d["evolution"], config)
         self.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
+        best_check = d.get("best_check")     # absent in checkpoints from before it existed
+        if best_check is not None:
+            if not isinstance(best_check, dict) or self.evolution is None:
+                raise ValueError("best_check is not a check of the running module")
+            genome_from_dict(best_check["genome"], config)         # a damaged genome fails here, not later
+            if not (is_int(best_check["generation"]) and isinstance(best_check["check"], dict)
+                    and isinstance(best_check["check"].get("figures"), dict) and isinstance(best_check["history"], list)):
+                raise ValueError("best_check: damaged")
+        self.best_check = best_check
 
 
 def local_fitness(runner: EpisodeRunner, frozen: Sequence[Module], genomes: list, task: TaskSettings,

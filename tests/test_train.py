@@ -161,23 +161,20 @@ def test_a_missed_target_ships_the_best_checked_choice(missed):
     settings, ctl, events = missed
     checks = [e for e in events if e["type"] == "target_check"]
     regular = [e for e in checks if "choice" not in e]
-    null = [e for e in checks if e.get("choice") == "adds nothing"]
-    assert [e["generation"] for e in regular] == [2, 4, 6] and [e["generation"] for e in null] == [6]
+    assert [e["generation"] for e in regular] == [2, 4, 6]
+    assert not [e for e in checks if "choice" in e]       # a first module is never "adds nothing" (PD alone)
     assert not any(e["met"] for e in checks)
     rms = {e["generation"]: e["figures"]["posing_rms_rad"] for e in regular}
     best = min(rms.values())
     best_gen = min(g for g in rms if rms[g] == best)        # ties: the earliest best is kept
-    null_rms = null[0]["figures"]["posing_rms_rad"]
     (done,) = [e for e in events if e["type"] == "module_done"]
     posing = ctl.modules[0]
     shipped = posing.history[-1]["target_check"]["figures"]["posing_rms_rad"]
-    assert done["figures"]["posing_rms_rad"] == shipped == min(best, null_rms)
+    assert done["figures"]["posing_rms_rad"] == shipped == best
     assert done["generations_run"] == 6 and len(posing.history) == 6
     from blender_hierneat.sim.training.events import target_line
 
-    if null_rms < best:
-        assert done["kept"]["choice"] == "adds nothing"
-    elif best_gen != 6:
+    if best_gen != 6:
         assert done["kept"] == {"generation": best_gen, "choice": "best check"}
         assert f"kept generation {best_gen}'s choice" in target_line(done)
     else:

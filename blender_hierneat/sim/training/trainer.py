@@ -320,9 +320,10 @@ class Trainer:
 
         Every check's choice is measured on the same validation episodes, so they compare: the best
         of them so far is kept (in checkpoints too). At the cap, the module ships that best check's
-        choice, or, if the hierarchy does better without this module on those episodes, a module that
-        adds nothing (every connection weight 0): a module never ships worse than not having it
-        (measured: standing's choice swung 0.45 -> 0.575 -> 0.40 between checks on a Mixamo rig)."""
+        choice, or, if the modules before it do better alone on those episodes, a module that adds
+        nothing (every connection weight 0): a module never ships worse than not having it
+        (measured: standing's choice swung 0.45 -> 0.575 -> 0.40 between checks on a Mixamo rig).
+        A first module and the baseline have no modules before them: they ship their best check."""
         targets = {**DEFAULT_TARGETS, **self.settings.targets}
         task, gen = best.task, self.evolution.generation
         config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, best.neat)
@@ -342,6 +343,8 @@ class Trainer:
             best = dataclasses.replace(best, genome=genome_from_dict(kept["genome"], config),
                                        history=[*best.history[:-1], last])
             check = {**kept["check"], "generations_run": gen}
+        if not self.frozen:         # a first module (or the baseline) without weights is PD alone, not a choice
+            return best, check
         null = dataclasses.replace(best, genome=copy.deepcopy(best.genome))
         for c in null.genome.connections.values():
             c.weight = 0.0

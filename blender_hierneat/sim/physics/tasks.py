@@ -301,6 +301,12 @@ def default_task(name: str) -> TaskSettings:
     modules below instead of moving the arm: seed 1 stayed 0.6-0.7 m from its targets for
     35 generations, 0.31 m after 10 without them; measured, docs/training.md).
 
+    Posing reads the bias only (``inputs``): it is a learned constant offset of every PD target,
+    what holds the pose against gravity. Trained without pushes, a posing module that read the
+    sensors fed back noise under them: alone it survived the pushes 27.5-97.5 % of the time
+    across rigs and seeds, reading the bias 82.5-97.5 %, never below PD alone (bench_rigs,
+    README "Any character"); the default rig's posing met its target as soon (generation 10).
+
     Reaching reads the reach inputs only (``inputs``): outside a reach phase they are all 0, so
     its module adds nothing to standing (its hidden nodes have no bias: training.settings'
     MODULE_NEAT) and cannot undo standing's balance under pushes (seed 2, the same 40 pushed episodes at its checks: 82.5 %
@@ -309,7 +315,7 @@ def default_task(name: str) -> TaskSettings:
     if name == "posing":
         return TaskSettings(name="posing", seconds=3.0, weights={"rest_pose": 1.0, "rest_pose_end": 2.0},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
-                            seed_connections=[[["bias"], ["*"]]])
+                            seed_connections=[[["bias"], ["*"]]], inputs=["bias"])
     if name == "standing":
         return TaskSettings(name="standing", seconds=6.0,
                             weights={"rest_pose": 1.0, "rest_pose_end": 1.0, "com": 1.0, "feet": 1.0},

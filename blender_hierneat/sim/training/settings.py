@@ -50,7 +50,12 @@ TRAINING_NEAT = {
 
 # Per module, on top of TRAINING_NEAT. Standing's ~270 seed connections: letting a few
 # be switched off (as NEAT does) kept far more of its offspring upright (measured: mean
-# fitness ~1000 vs ~350 of 1600 after 30 generations).
+# fitness ~1000 vs ~350 of 1600 after 30 generations). Standing starts with its seed connections
+# alone (weight 0, no random ones), so its first generation is exactly the modules below it and
+# evolution departs from there: with random initial connections the trained standing module
+# survived the pushes less often than the posing module under it on every rig tried (Mixamo 82.5 %
+# -> 50-70 %); without them it met its target at generation 5 on the 1.5 m and 2.1 m humanoids
+# (95 %, 92.5 % on unseen episodes; bench_rigs, README "Any character").
 # Reaching's 28 seed connections (reach inputs x right-arm DoFs) start at weight 0 and must grow
 # to ~1. From the same frozen posing and standing (seed 1; docs/training.md): at 0.03 (the other
 # modules' rate) its reach error was still 0.60 m after 20 generations; at 0.1 it met its target
@@ -60,7 +65,7 @@ TRAINING_NEAT = {
 # reach phase, the module then adds exactly 0 there, so it cannot undo standing (seed 3: a hidden
 # node's bias alone cost standing 1 of its 40 check episodes). The baseline (one network for every
 # skill) gets TRAINING_NEAT alone, as before: "baseline" is its key here, not its final task's.
-MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01},
+MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01, "initial_connection": "unconnected"},
                "reaching": {"weight_mutate_rate": 0.1,
                             "bias_init_stdev": 0.0, "bias_mutate_rate": 0.0, "bias_replace_rate": 0.0}}
 BASELINE_KEY = "baseline"

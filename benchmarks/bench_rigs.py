@@ -2,7 +2,7 @@
 trained a little (posing + standing) and measured, next to the default humanoid.
 
     nice -n 10 .venv/bin/python benchmarks/bench_rigs.py [--rigs default,rigify,mixamo,humanoid_150cm,humanoid_210cm]
-        [--population 40] [--generations 12] [--trials 20] [--seed 1] [--workers 2] [--json] [--out DIR]
+        [--population 40] [--generations 12] [--trials 40] [--seed 1] [--workers 2] [--json] [--out DIR]
         [--settings FILE]
 
 Rigs: ``default`` (the shipped humanoid16.json), ``rigify`` (Rigify's Basic Human metarig,
@@ -18,7 +18,9 @@ warnings), then posing and standing are trained (``--generations`` generations e
 survival is measured as ``evaluate`` does it (``--trials`` 10 s episodes with pushes of 50-150 N
 for 0.1-0.2 s every 2 s, seeds not used in training), with the rest pose held by PD alone under
 the same pushes for comparison, and with the trained posing module alone (what its frozen
-output does to the standing). Each trained controller is written to the ``--out`` folder. The
+output does to the standing), and what the standing module shipped (target met at generation
+g, or missed: the best of its checks, or a module that adds nothing because posing alone did
+better on the validation episodes). Each trained controller is written to the ``--out`` folder. The
 target (issue 8): every rig >= 80 % standing survival after this small training (the default
 rig: 90 %). This is a benchmark script, not a test: it prints
 its figures (a table, or one JSON object with --json) and sets itself to nice 10.
@@ -91,7 +93,7 @@ def train_and_measure(spec, *, population: int, generations: int, trials: int, s
     survival as ``evaluate`` measures it, with both modules and with posing alone."""
     from blender_hierneat.sim.control.playback import controller_network, standing_figures
     from blender_hierneat.sim.physics.episodes import EpisodeRunner
-    from blender_hierneat.sim.training.events import EventLog
+    from blender_hierneat.sim.training.events import EventLog, target_summary
     from blender_hierneat.sim.training.jobs import train_request
     from blender_hierneat.sim.training.trainer import Trainer
 
@@ -104,11 +106,14 @@ def train_and_measure(spec, *, population: int, generations: int, trials: int, s
     finally:
         events.close()
     ran: dict = {}                      # generations each module ran (stop at targets may end one early)
+    verdicts: dict = {}                 # and what it shipped: met, or missed (its best check, or adds nothing)
     with open(events_path, encoding="utf-8") as fh:
         for line in fh:
             ev = json.loads(line)
             if ev["type"] == "module_done":
                 ran[ev["module"]] = ev["generations_run"]
+                if "target_met" in ev:
+                    verdicts[ev["module"]] = target_summary(ev)
     train_s = time.perf_counter() - t0
     if controller_path:
         ctl.save(controller_path)
@@ -119,7 +124,7 @@ def train_and_measure(spec, *, population: int, generations: int, trials: int, s
     figures = standing_figures(runner, net, task, seeds, seconds=10.0, pd_baseline=True)
     posing = standing_figures(runner, controller_network(ctl, ["posing"], copies=trials), task, seeds, seconds=10.0,
                               pd_baseline=False)       # what the frozen posing module alone does under the pushes
-    return {"train_s": round(train_s, 1), "generations_run": ran, **figures,
+    return {"train_s": round(train_s, 1), "generations_run": ran, "verdicts": verdicts, **figures,
             "posing_only_standing_survival": posing["standing_survival"]}
 
 
@@ -128,7 +133,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rigs", default=",".join(RIGS))
     ap.add_argument("--population", type=int, default=40)
     ap.add_argument("--generations", type=int, default=12, help="generations per module (posing, standing)")
-    ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--trials", type=int, default=40, help="10 s pushed episodes per rig (one is 2.5 points)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
@@ -195,7 +200,7 @@ def main(argv=None) -> int:
         return 0
     default = next((r for r in rows if r["rig"] == "default"), None)
     head = ("rig", "bodies", "DoFs", "merged", "PD upright (s)", "standing", "PD-alone standing",
-            "posing module alone", "default's", "target")
+            "posing module alone", "standing module", "default's", "target")
     print("| " + " | ".join(head) + " |")
     print("|" + "---|" * len(head))
     def pct(x):
@@ -204,7 +209,7 @@ def main(argv=None) -> int:
     for r in rows:
         cells = [r["rig"], r["bodies"], r["dofs"], r["merged_bones"], f"{r['pd_upright_s']:g}",
                  pct(r["standing_survival"]), pct(r.get("pd_only_standing_survival")),
-                 pct(r.get("posing_only_standing_survival")),
+                 pct(r.get("posing_only_standing_survival")), r.get("verdicts", {}).get("standing", "-"),
                  pct(default["standing_survival"] if default else None),
                  pct(r["target"]) + ("" if r["meets_target"] else " (missed)")]
         print("| " + " | ".join(str(c) for c in cells) + " |")

@@ -60,7 +60,7 @@ def neat_for_rig(neat: NeatSettings, layout) -> NeatSettings:
     - the ``partial_*`` fraction of initial connections x (the default humanoid's input-output pairs
       / this layout's): the same expected number of random initial connections (on a 54-DoF rig
       ~2.7x as many made the frozen posing module's random feedback cost 27 points of standing
-      survival under pushes; measured, see docs/bench_rigs.json);
+      survival under pushes; measured, see docs/bench_rigs_0822.json);
     - the per-gene rates (``weight_mutate_rate``, ``weight_replace_rate``, ``enabled_mutate_rate``)
       x REFERENCE_DOFS / DoFs: the same expected number of mutated connections per offspring.
 

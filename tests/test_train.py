@@ -205,15 +205,16 @@ def test_a_missed_target_is_the_same_resumed_after_a_check(spec, missed, tmp_pat
 
 
 class FakedStandingChecks(Trainer):
-    """Standing's checks say ``survival(generation, null)`` (null: the module with every weight 0);
-    the genome of each checked choice is recorded."""
+    """Standing's checks say ``survival(generation, null)`` (null: the check of the module with every
+    weight 0, the second check of the cap's generation; a trained choice may have every weight 0 too,
+    since standing starts from weight-0 seeds); the genome of each checked choice is recorded."""
     survival = None
 
     def check_target(self, stage, module):
         check = super().check_target(stage, module)
         if stage == "standing":
-            null = all(c.weight == 0.0 for c in module.genome.connections.values())
             gen = self.evolution.generation
+            null = gen in self.checked
             if not null:
                 self.checked[gen] = json.dumps(module.to_dict(self.config_of(module))["genome"], sort_keys=True)
             check = {**check, "met": False,

@@ -242,27 +242,37 @@ def activate(obj):
 TINY_SETTINGS = {"final_candidates": 2, "final_episodes": 2}
 
 
-def tiny_settings_file(folder) -> str:
-    """A --settings JSON for tiny, fast runs: a 2 s standing task, 2 final candidates x 2 episodes."""
+# A module trained for a generation or two from its weight-0 seed connections alone (standing's
+# default) may still be exactly "change nothing", and a missed target may ship one that adds
+# nothing: tests of what a module does at playback (toggles, bakes) get a controller whose
+# standing starts with random connections and whose targets are not checked.
+ACTING = {"stop_at_targets": False, "module_neat": {"standing": {"initial_connection": "partial_direct 0.02"}}}
+
+
+def tiny_settings_file(folder, acting: bool = False) -> str:
+    """A --settings JSON for tiny, fast runs: a 2 s standing task, 2 final candidates x 2 episodes
+    (``acting``: and ACTING)."""
     import json
 
     from blender_hierneat.sim.physics.tasks import default_task
 
-    path = os.path.join(str(folder), "tiny_settings.json")
-    data = {**TINY_SETTINGS, "tasks": {"standing": {**default_task("standing").to_dict(), "seconds": 2.0}}}
+    path = os.path.join(str(folder), "tiny_settings_acting.json" if acting else "tiny_settings.json")
+    data = {**TINY_SETTINGS, **(ACTING if acting else {}),
+            "tasks": {"standing": {**default_task("standing").to_dict(), "seconds": 2.0}}}
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(data, fh)
     return path
 
 
 def train_controller_cli(folder, modules="posing,standing,reaching", generations=1, population=12) -> str:
-    """A controller made by the training CLI (plain Python, this interpreter) on the default rig."""
+    """A controller made by the training CLI (plain Python, this interpreter) on the default rig,
+    every module of which acts (tiny_settings_file's ``acting``)."""
     import subprocess
 
     out = os.path.join(str(folder), "controller.json")
     cmd = [sys.executable, "-m", "blender_hierneat.sim", "train", "--rig", DEFAULT_RIG, "--modules", modules,
            "--population", str(population), "--generations", str(generations), "--workers", "1",
-           "--settings", tiny_settings_file(folder), "--out", out, "--quiet"]
+           "--settings", tiny_settings_file(folder, acting=True), "--out", out, "--quiet"]
     run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
                          env={**os.environ, "PYTHONPATH": ROOT})
     assert run.returncode == 0 and os.path.isfile(out), run.stderr[-3000:]

@@ -145,7 +145,7 @@ class Trainer:
         self.history: list[dict] = []
         self.final_pool: list = []          # the last evaluated generation's best genomes
         # the running module's best checked choice so far (see _best_checked): generation, check,
-        # genome (dict), history; JSON, kept in checkpoints
+        # genome (dict); JSON, kept in checkpoints
         self.best_check: Optional[dict] = None
         self._pd_cache: dict = {}           # PD-alone survival on validation episodes
 
@@ -332,8 +332,7 @@ class Trainer:
             return target_rank(task.name, c["figures"], targets)
 
         if self.best_check is None or rank(check) > rank(self.best_check["check"]):
-            self.best_check = {"generation": gen, "check": check,
-                               "genome": genome_to_dict(best.genome, config), "history": best.history}
+            self.best_check = {"generation": gen, "check": check, "genome": genome_to_dict(best.genome, config)}
         if not at_cap:
             return best, check
         kept = self.best_check
@@ -492,7 +491,7 @@ class Trainer:
                 raise ValueError("best_check is not a check of the running module")
             genome_from_dict(best_check["genome"], config)         # a damaged genome fails here, not later
             if not (is_int(best_check["generation"]) and isinstance(best_check["check"], dict)
-                    and isinstance(best_check["check"].get("figures"), dict) and isinstance(best_check["history"], list)):
+                    and isinstance(best_check["check"].get("figures"), dict)):
                 raise ValueError("best_check: damaged")
         self.best_check = best_check
 

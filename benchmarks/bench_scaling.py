@@ -122,13 +122,12 @@ def serial_part(spec: RigSpec, n: int, seconds: float, generations: int = 6) -> 
             return super().emit(type_, **f)
 
     # time reproduction and speciation inside the generation (wrapping the classes for this run only)
-    import neat
-
     from blender_hierneat.sim.neat.genome import HierReproduction
+    from blender_hierneat.sim.neat.species import FastSpeciesSet
 
     parts = {"reproduce": [], "speciate": []}
     originals = {"reproduce": (HierReproduction, HierReproduction.reproduce),
-                 "speciate": (neat.DefaultSpeciesSet, neat.DefaultSpeciesSet.speciate)}
+                 "speciate": (FastSpeciesSet, FastSpeciesSet.speciate)}
 
     def timed(name, fn):
         def wrapper(*a, **k):

@@ -18,6 +18,7 @@ from blender_hierneat.sim.neat import (
     ACTIVATIONS, OUTPUT_NODE_ATTRIBUTES, ControllerError, Evolution, FastGenome, HierGenome,
     HierReproduction, NeatSettings, compile_networks, genome_from_dict,
     genome_to_dict, make_neat_config, pin_output_nodes, validate_seed)
+from blender_hierneat.sim.neat.species import FastSpeciesSet, population_distances
 from blender_hierneat.sim.util.jsonio import dumps_strict, strict_json_loads
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -32,10 +33,14 @@ RICH = dict(node_add_prob=0.5, node_delete_prob=0.2, conn_add_prob=0.6, conn_del
 
 
 def evolve_raw(genome_type, reproduction_type, settings, n_in, n_out, generations, seed,
-               pickle_config_each_generation=False):
-    """Run neat's own reproduce/speciate loop on random fitness; snapshot each generation."""
+               pickle_config_each_generation=False, species_set_type=None):
+    """Run neat's own reproduce/speciate loop on random fitness; snapshot each generation.
+
+    species_set_type: neat's DefaultSpeciesSet for a stock genome type, else ours (FastSpeciesSet)."""
+    if species_set_type is None and genome_type is neat.DefaultGenome:
+        species_set_type = neat.DefaultSpeciesSet
     config = make_neat_config(n_in, n_out, settings, genome_type=genome_type,
-                              reproduction_type=reproduction_type)
+                              reproduction_type=reproduction_type, species_set_type=species_set_type)
     random.seed(seed)
     reporters = ReporterSet()
     stagnation = config.stagnation_type(config.stagnation_config, reporters)
@@ -130,6 +135,43 @@ def test_fast_reproduction_identical_to_stock(extra, n_in, n_out):
     last = stock[-1][0]
     assert any(len(g["nodes"]) > n_out for g in last), "no hidden nodes: test too weak"
     assert any(not c["enabled"] for g in last for c in g["connections"])
+
+
+@pytest.mark.parametrize("threshold", [0.6, 1.5, 2.8, 50.0])
+def test_fast_speciation_identical_to_stock(threshold):
+    """FastSpeciesSet (a representative's distances to all genomes at once) = neat's speciate."""
+    s = NeatSettings(pop_size=40, **{**RICH, "compatibility_threshold": threshold, "max_stagnation": 30})
+    stock = evolve_raw(FastGenome, HierReproduction, s, 6, 3, 8, seed=5, species_set_type=neat.DefaultSpeciesSet)
+    ours = evolve_raw(FastGenome, HierReproduction, s, 6, 3, 8, seed=5, species_set_type=FastSpeciesSet)
+    assert ours == stock
+    counts = [len(set(dict(sp).values())) for _, sp in stock]
+    assert (max(counts) >= 3) if threshold < 10 else (max(counts) == 1), counts
+
+
+@pytest.mark.parametrize("n_in,n_out,initial", [(6, 3, "unconnected"), (24, 10, "full_direct")])
+def test_population_distances_equal_genome_distance(n_in, n_out, initial):
+    """Every row equals FastGenome.distance bit for bit, for members, a genome from outside the
+    population (an old representative) and genomes without connections; with genomes of 240+
+    genes the sum's order shows (numpy's pairwise sum differs here)."""
+    s = NeatSettings(pop_size=30, **{**RICH, "initial_connection": initial})
+    config = make_neat_config(n_in, n_out, s)
+    evo = Evolution.create(config, 9)
+    old = copy.deepcopy(next(iter(evo.population.values())))
+    for gen in range(6):
+        _fitness(evo.genomes(), config)
+        evo.advance()
+    pop = dict(evo.population)
+    bare = copy.deepcopy(next(iter(pop.values())))
+    bare.key, bare.connections = 10 ** 6, {}
+    pop[bare.key] = bare
+    gconf = config.genome_config
+    genomes = list(pop.values())
+    seen = set()
+    for rep in genomes[:8] + [old, bare]:
+        got = population_distances(pop, gconf).row(rep, genomes)
+        assert got == [rep.distance(g, gconf) for g in genomes]
+        seen.update(got)
+    assert len(seen) > 20, "distances all alike: test too weak"
 
 
 def test_too_many_species_culls_instead_of_crashing():

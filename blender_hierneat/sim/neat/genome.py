@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import gc
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 from itertools import count
 from random import choice, gauss, random
@@ -220,6 +221,7 @@ class HierGenomeConfig(DefaultGenomeConfig):
         nxt = self.peek_next_node_key()        # restores the live counter
         state = self.__dict__.copy()
         state["node_indexer"] = None
+        state.pop("parent_views", None)
         state["_node_indexer_next_value"] = nxt
         return state
     # __setstate__ of the base class rebuilds count(_node_indexer_next_value).
@@ -290,20 +292,22 @@ def _neat_sections(n_inputs: int, n_outputs: int, s: NeatSettings) -> dict:
 
 
 def make_neat_config(n_inputs: int, n_outputs: int, settings: NeatSettings | None = None, *,
-                     genome_type=None, reproduction_type=None) -> HierNeatConfig:
+                     genome_type=None, reproduction_type=None, species_set_type=None) -> HierNeatConfig:
     """Build a neat.Config (fitness criterion max, feed-forward, sum aggregation).
 
     n_inputs / n_outputs: network pins (inputs get keys -1..-n_inputs, outputs 0..n_outputs-1).
-    genome_type defaults to HierGenome, reproduction_type to HierReproduction.
+    genome_type defaults to HierGenome, reproduction_type to HierReproduction, species_set_type
+    to species.FastSpeciesSet (neat's DefaultSpeciesSet, the same results, faster).
     Use one config per population: it carries the node-id counter and innovation tracker.
     """
+    from .species import FastSpeciesSet      # (it imports this module)
     settings = NeatSettings() if settings is None else settings
     settings.validate()
     for name, v in (("n_inputs", n_inputs), ("n_outputs", n_outputs)):
         if not is_int(v) or v < 1:
             raise ValueError(f"make_neat_config: {name} must be an int >= 1 (got {v!r})")
     return HierNeatConfig(genome_type or HierGenome, reproduction_type or HierReproduction,
-                          neat.DefaultSpeciesSet, HierStagnation,
+                          species_set_type or FastSpeciesSet, HierStagnation,
                           _neat_sections(n_inputs, n_outputs, settings), settings)
 
 
@@ -530,8 +534,39 @@ class FastGenome(DefaultGenome):
             e_rate = e_rate_on if cg.enabled else e_rate_off
             if e_rate > 0 and random() < e_rate:
                 cg.enabled = random() < 0.5
+        # FastNodeGene.mutate inlined (bias, response, activation, aggregation, time constant).
+        attr = FastNodeGene._attr
+        b_rate, b_replace, b_power = config.bias_mutate_rate, config.bias_replace_rate, config.bias_mutate_power
+        b_max, b_min, b_init = config.bias_max_value, config.bias_min_value, attr["bias"].init_value
+        r_rate, r_replace, r_power = (config.response_mutate_rate, config.response_replace_rate,
+                                      config.response_mutate_power)
+        r_max, r_min, r_init = config.response_max_value, config.response_min_value, attr["response"].init_value
+        a_rate, a_options = config.activation_mutate_rate, config.activation_options
+        g_rate, g_options = config.aggregation_mutate_rate, config.aggregation_options
+        t_rate, t_replace, t_power = (config.time_constant_mutate_rate, config.time_constant_replace_rate,
+                                      config.time_constant_mutate_power)
+        t_max, t_min = config.time_constant_max_value, config.time_constant_min_value
+        t_init = attr["time_constant"].init_value
         for ng in self.nodes.values():
-            ng.mutate(config)
+            r = random()
+            if r < b_rate:
+                ng.bias = max(min(ng.bias + gauss(0.0, b_power), b_max), b_min)
+            elif r < b_replace + b_rate:
+                ng.bias = b_init(config)
+            r = random()
+            if r < r_rate:
+                ng.response = max(min(ng.response + gauss(0.0, r_power), r_max), r_min)
+            elif r < r_replace + r_rate:
+                ng.response = r_init(config)
+            if a_rate > 0 and random() < a_rate:
+                ng.activation = choice(a_options)
+            if g_rate > 0 and random() < g_rate:
+                ng.aggregation = choice(g_options)
+            r = random()
+            if r < t_rate:
+                ng.time_constant = max(min(ng.time_constant + gauss(0.0, t_power), t_max), t_min)
+            elif r < t_replace + t_rate:
+                ng.time_constant = t_init(config)
 
     def distance(self, other, config):
         node_distance = 0.0
@@ -577,27 +612,36 @@ class FastGenome(DefaultGenome):
             fit, other = genome1, genome2
         else:
             fit, other = genome2, genome1
-        fit_by_inn = {cg.innovation: cg for cg in fit.connections.values()}
-        other_by_inn = {cg.innovation: cg for cg in other.connections.values()}
-        check = config.feed_forward and not is_acyclic(fit.connections)
+        fit_by_inn, fit_inns, fit_acyclic = _parent_view(fit, config)
+        other_by_inn, other_inns, _ = _parent_view(other, config)
+        if other_inns is fit_inns:   # (s | s is ordered otherwise than s | an equal set: stock has two sets)
+            other_inns = set(other_by_inn.keys())
+        check = config.feed_forward and not fit_acyclic
         succ = {}
         child = self.connections
-        # Same set expression as stock, so the (hash-defined) iteration order and
-        # hence the sequence of random draws is identical.
-        for inn in set(fit_by_inn.keys()) | set(other_by_inn.keys()):
+        # The same set expression as stock (sets built the same way from the same keys), so the
+        # (hash-defined) iteration order and hence the sequence of random draws is identical.
+        # FastConnectionGene.copy / .crossover inlined.
+        for inn in fit_inns | other_inns:
             cg1 = fit_by_inn.get(inn)
             if cg1 is None:
                 continue  # genes of the less fit parent only are never inherited
             cg2 = other_by_inn.get(inn)
+            gene = object.__new__(type(cg1))
+            gene.key, gene.innovation = cg1.key, cg1.innovation
             if cg2 is None:
-                gene = cg1.copy()
+                gene.weight, gene.enabled = cg1.weight, cg1.enabled
             elif cg1.key != cg2.key:
                 warnings.warn(
                     f"Innovation number collision: innovation {inn} assigned to both "
                     f"{cg1.key} and {cg2.key}. Treating as disjoint genes.", RuntimeWarning)
-                gene = cg1.copy()
+                gene.weight, gene.enabled = cg1.weight, cg1.enabled
             else:
-                gene = cg1.crossover(cg2)
+                gene.weight = cg1.weight if random() > 0.5 else cg2.weight
+                gene.enabled = cg1.enabled if random() > 0.5 else cg2.enabled
+                if not cg1.enabled or not cg2.enabled:
+                    if random() < 0.75:
+                        gene.enabled = False
             if check:
                 i, o = gene.key
                 if _reaches(succ, o, i):
@@ -605,9 +649,37 @@ class FastGenome(DefaultGenome):
                 succ.setdefault(i, []).append(o)
             child[gene.key] = gene
 
-        for key, ng1 in fit.nodes.items():
-            ng2 = other.nodes.get(key)
-            self.nodes[key] = ng1.copy() if ng2 is None else ng1.crossover(ng2)
+        nodes, theirs = self.nodes, other.nodes
+        for key, ng1 in fit.nodes.items():      # FastNodeGene.copy / .crossover inlined
+            ng2 = theirs.get(key)
+            new = nodes[key] = object.__new__(type(ng1))
+            new.key = ng1.key
+            if ng2 is None:
+                new.bias, new.response = ng1.bias, ng1.response
+                new.activation, new.aggregation = ng1.activation, ng1.aggregation
+                new.time_constant = ng1.time_constant
+            else:
+                new.bias = ng1.bias if random() > 0.5 else ng2.bias
+                new.response = ng1.response if random() > 0.5 else ng2.response
+                new.activation = ng1.activation if random() > 0.5 else ng2.activation
+                new.aggregation = ng1.aggregation if random() > 0.5 else ng2.aggregation
+                new.time_constant = ng1.time_constant if random() > 0.5 else ng2.time_constant
+
+
+def _parent_view(genome, config):
+    """(innovation -> connection gene, set of innovations, gene graph acyclic) of a parent.
+
+    Inside HierReproduction.reproduce a parent's view is kept for all its children
+    (config.parent_views, by genome id; parents are not changed while they reproduce).
+    """
+    views = getattr(config, "parent_views", None)
+    view = None if views is None else views.get(id(genome))
+    if view is None or view[0] is not genome:
+        by_inn = {cg.innovation: cg for cg in genome.connections.values()}
+        view = (genome, by_inn, set(by_inn.keys()), is_acyclic(genome.connections))
+        if views is not None:
+            views[id(genome)] = view
+    return view[1:]
 
 
 def pin_output_nodes(genome, genome_config) -> None:
@@ -642,6 +714,19 @@ class HierGenome(FastGenome):
 
 
 # --------------------------------------------------------------------------- reproduction
+
+@contextmanager
+def paused_gc():
+    """The cyclic garbage collector off inside (reproduction and speciation make ~E*pop objects,
+    and gen-2 sweeps over them cost ~40 % of the time); back as it was after."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
 
 class HierStagnation(neat.DefaultStagnation):
     """DefaultStagnation that also retires the least fit species beyond max_species.
@@ -686,13 +771,12 @@ class HierReproduction(neat.DefaultReproduction):
         if isinstance(self.stagnation, HierStagnation):
             rc = self.reproduction_config
             self.stagnation.max_species = pop_size // max(rc.min_species_size, rc.elitism, 1)
-        was_enabled = gc.isenabled()
-        gc.disable()
+        config.genome_config.parent_views = {}
         try:
-            return super().reproduce(config, species, pop_size, generation)
+            with paused_gc():
+                return super().reproduce(config, species, pop_size, generation)
         finally:
-            if was_enabled:
-                gc.enable()
+            config.genome_config.parent_views = None
 
     def peek_next_genome_key(self) -> int:
         """Key the next child genome will get."""

@@ -63,7 +63,7 @@ class Evolution:
     """One population: genomes, species, stagnation memory, counters and RNG state.
 
     Build with `create` or `from_json`/`from_dict`.  Attributes: config, population
-    (dict key -> genome, evaluated in this order), species (neat DefaultSpeciesSet),
+    (dict key -> genome, evaluated in this order), species (species.FastSpeciesSet: neat's DefaultSpeciesSet, faster),
     reproduction (HierReproduction), generation (int), best_genome (copy of the best
     genome seen, with its fitness), reporters (neat ReporterSet).
     """

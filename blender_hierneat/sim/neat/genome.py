@@ -15,8 +15,10 @@ No bpy. Plain Python + neat. See DESIGN.md section 5.
   and mutation; random draws are unchanged, only the stored values are reset.
   The network compiler (neat.network) additionally ignores output-node attributes: a
   network output is always the raw sum of its incoming weighted values.
-- `HierReproduction` (JSON-able state, GC paused) and `HierStagnation` (too many
-  species retire the least fit instead of neat's "Configuration conflict" crash).
+- `HierReproduction` (JSON-able state, GC paused, each parent's innovation view built once
+  for all its children) and `HierStagnation` (too many species retire the least fit
+  instead of neat's "Configuration conflict" crash).
+- Speciation: species.FastSpeciesSet (the default species set of make_neat_config).
 """
 from __future__ import annotations
 
@@ -762,9 +764,11 @@ class HierReproduction(neat.DefaultReproduction):
 
     Reproduction is stock except that (1) the cyclic garbage collector is paused during
     `reproduce` (it creates ~E*pop gene objects, and gen-2 sweeps over them cost ~40%
-    of the time) and (2) it tells a HierStagnation how many species fit, so that too
-    many species cull the least fit ones instead of crashing (see HierStagnation).
-    Speed comes mostly from FastGenome.
+    of the time), (2) it tells a HierStagnation how many species fit, so that too
+    many species cull the least fit ones instead of crashing (see HierStagnation), and
+    (3) each parent's innovation map, innovation set and acyclicity are computed once for
+    all its children (genome_config.parent_views, see _parent_view). Speed comes mostly
+    from FastGenome.
     """
 
     def reproduce(self, config, species, pop_size, generation):

@@ -401,6 +401,46 @@ class FastConnectionGene(DefaultConnectionGene):
         return new
 
 
+def mutate_nodes(nodes, config) -> None:
+    """Mutate each node gene in turn: bias, response, activation, aggregation, time constant.
+
+    The same draws (random(), gauss(), choice()) in the same order and the same arithmetic as neat
+    2.0.0's generic attribute code (FloatAttribute/StringAttribute.mutate_value), the config's
+    values read once for all the nodes (FastNodeGene.mutate is this for one node)."""
+    attr = FastNodeGene._attr
+    b_rate, b_replace, b_power = config.bias_mutate_rate, config.bias_replace_rate, config.bias_mutate_power
+    b_max, b_min, b_init = config.bias_max_value, config.bias_min_value, attr["bias"].init_value
+    r_rate, r_replace, r_power = (config.response_mutate_rate, config.response_replace_rate,
+                                  config.response_mutate_power)
+    r_max, r_min, r_init = config.response_max_value, config.response_min_value, attr["response"].init_value
+    a_rate, a_options = config.activation_mutate_rate, config.activation_options
+    g_rate, g_options = config.aggregation_mutate_rate, config.aggregation_options
+    t_rate, t_replace, t_power = (config.time_constant_mutate_rate, config.time_constant_replace_rate,
+                                  config.time_constant_mutate_power)
+    t_max, t_min = config.time_constant_max_value, config.time_constant_min_value
+    t_init = attr["time_constant"].init_value
+    for ng in nodes:
+        r = random()
+        if r < b_rate:
+            ng.bias = max(min(ng.bias + gauss(0.0, b_power), b_max), b_min)
+        elif r < b_replace + b_rate:
+            ng.bias = b_init(config)
+        r = random()
+        if r < r_rate:
+            ng.response = max(min(ng.response + gauss(0.0, r_power), r_max), r_min)
+        elif r < r_replace + r_rate:
+            ng.response = r_init(config)
+        if a_rate > 0 and random() < a_rate:
+            ng.activation = choice(a_options)
+        if g_rate > 0 and random() < g_rate:
+            ng.aggregation = choice(g_options)
+        r = random()
+        if r < t_rate:
+            ng.time_constant = max(min(ng.time_constant + gauss(0.0, t_power), t_max), t_min)
+        elif r < t_replace + t_rate:
+            ng.time_constant = t_init(config)
+
+
 class FastNodeGene(DefaultNodeGene):
     """DefaultNodeGene with the same mutate/crossover/copy/distance results, less overhead.
 
@@ -417,33 +457,7 @@ class FastNodeGene(DefaultNodeGene):
         raise ImportError("neat's DefaultNodeGene attributes changed: FastNodeGene needs updating")
 
     def mutate(self, config):
-        rate = config.bias_mutate_rate
-        r = random()
-        if r < rate:
-            self.bias = max(min(self.bias + gauss(0.0, config.bias_mutate_power), config.bias_max_value),
-                            config.bias_min_value)
-        elif r < config.bias_replace_rate + rate:
-            self.bias = self._attr["bias"].init_value(config)
-        rate = config.response_mutate_rate
-        r = random()
-        if r < rate:
-            self.response = max(min(self.response + gauss(0.0, config.response_mutate_power),
-                                    config.response_max_value), config.response_min_value)
-        elif r < config.response_replace_rate + rate:
-            self.response = self._attr["response"].init_value(config)
-        rate = config.activation_mutate_rate
-        if rate > 0 and random() < rate:
-            self.activation = choice(config.activation_options)
-        rate = config.aggregation_mutate_rate
-        if rate > 0 and random() < rate:
-            self.aggregation = choice(config.aggregation_options)
-        rate = config.time_constant_mutate_rate
-        r = random()
-        if r < rate:
-            v = self.time_constant + gauss(0.0, config.time_constant_mutate_power)
-            self.time_constant = max(min(v, config.time_constant_max_value), config.time_constant_min_value)
-        elif r < config.time_constant_replace_rate + rate:
-            self.time_constant = self._attr["time_constant"].init_value(config)
+        mutate_nodes((self,), config)
 
     def copy(self):
         new = object.__new__(type(self))
@@ -536,39 +550,7 @@ class FastGenome(DefaultGenome):
             e_rate = e_rate_on if cg.enabled else e_rate_off
             if e_rate > 0 and random() < e_rate:
                 cg.enabled = random() < 0.5
-        # FastNodeGene.mutate inlined (bias, response, activation, aggregation, time constant).
-        attr = FastNodeGene._attr
-        b_rate, b_replace, b_power = config.bias_mutate_rate, config.bias_replace_rate, config.bias_mutate_power
-        b_max, b_min, b_init = config.bias_max_value, config.bias_min_value, attr["bias"].init_value
-        r_rate, r_replace, r_power = (config.response_mutate_rate, config.response_replace_rate,
-                                      config.response_mutate_power)
-        r_max, r_min, r_init = config.response_max_value, config.response_min_value, attr["response"].init_value
-        a_rate, a_options = config.activation_mutate_rate, config.activation_options
-        g_rate, g_options = config.aggregation_mutate_rate, config.aggregation_options
-        t_rate, t_replace, t_power = (config.time_constant_mutate_rate, config.time_constant_replace_rate,
-                                      config.time_constant_mutate_power)
-        t_max, t_min = config.time_constant_max_value, config.time_constant_min_value
-        t_init = attr["time_constant"].init_value
-        for ng in self.nodes.values():
-            r = random()
-            if r < b_rate:
-                ng.bias = max(min(ng.bias + gauss(0.0, b_power), b_max), b_min)
-            elif r < b_replace + b_rate:
-                ng.bias = b_init(config)
-            r = random()
-            if r < r_rate:
-                ng.response = max(min(ng.response + gauss(0.0, r_power), r_max), r_min)
-            elif r < r_replace + r_rate:
-                ng.response = r_init(config)
-            if a_rate > 0 and random() < a_rate:
-                ng.activation = choice(a_options)
-            if g_rate > 0 and random() < g_rate:
-                ng.aggregation = choice(g_options)
-            r = random()
-            if r < t_rate:
-                ng.time_constant = max(min(ng.time_constant + gauss(0.0, t_power), t_max), t_min)
-            elif r < t_replace + t_rate:
-                ng.time_constant = t_init(config)
+        mutate_nodes(self.nodes.values(), config)
 
     def distance(self, other, config):
         node_distance = 0.0
@@ -623,27 +605,20 @@ class FastGenome(DefaultGenome):
         child = self.connections
         # The same set expression as stock (sets built the same way from the same keys), so the
         # (hash-defined) iteration order and hence the sequence of random draws is identical.
-        # FastConnectionGene.copy / .crossover inlined.
         for inn in fit_inns | other_inns:
             cg1 = fit_by_inn.get(inn)
             if cg1 is None:
                 continue  # genes of the less fit parent only are never inherited
             cg2 = other_by_inn.get(inn)
-            gene = object.__new__(type(cg1))
-            gene.key, gene.innovation = cg1.key, cg1.innovation
             if cg2 is None:
-                gene.weight, gene.enabled = cg1.weight, cg1.enabled
+                gene = cg1.copy()
             elif cg1.key != cg2.key:
                 warnings.warn(
                     f"Innovation number collision: innovation {inn} assigned to both "
                     f"{cg1.key} and {cg2.key}. Treating as disjoint genes.", RuntimeWarning)
-                gene.weight, gene.enabled = cg1.weight, cg1.enabled
+                gene = cg1.copy()
             else:
-                gene.weight = cg1.weight if random() > 0.5 else cg2.weight
-                gene.enabled = cg1.enabled if random() > 0.5 else cg2.enabled
-                if not cg1.enabled or not cg2.enabled:
-                    if random() < 0.75:
-                        gene.enabled = False
+                gene = cg1.crossover(cg2)
             if check:
                 i, o = gene.key
                 if _reaches(succ, o, i):
@@ -652,20 +627,9 @@ class FastGenome(DefaultGenome):
             child[gene.key] = gene
 
         nodes, theirs = self.nodes, other.nodes
-        for key, ng1 in fit.nodes.items():      # FastNodeGene.copy / .crossover inlined
+        for key, ng1 in fit.nodes.items():
             ng2 = theirs.get(key)
-            new = nodes[key] = object.__new__(type(ng1))
-            new.key = ng1.key
-            if ng2 is None:
-                new.bias, new.response = ng1.bias, ng1.response
-                new.activation, new.aggregation = ng1.activation, ng1.aggregation
-                new.time_constant = ng1.time_constant
-            else:
-                new.bias = ng1.bias if random() > 0.5 else ng2.bias
-                new.response = ng1.response if random() > 0.5 else ng2.response
-                new.activation = ng1.activation if random() > 0.5 else ng2.activation
-                new.aggregation = ng1.aggregation if random() > 0.5 else ng2.aggregation
-                new.time_constant = ng1.time_constant if random() > 0.5 else ng2.time_constant
+            nodes[key] = ng1.copy() if ng2 is None else ng1.crossover(ng2)
 
 
 def _parent_view(genome, config):

@@ -7,13 +7,14 @@ for the reversed pair) and the same results bit for bit. What changes is how the
 are computed: neat calls ``genome.distance`` once per pair, a Python loop over every gene of
 the representative (about 2 distances a genome a generation, ~250 genes each, 0.6 ms a genome
 at population 1000: a third of the serial part). Here one representative's distances to all
-candidates are a few numpy operations on the population's genes laid out as dense arrays.
+candidates are a few numpy operations on the population's genes laid out as flat arrays (one
+entry a gene: memory grows with the genes, not with genomes x distinct keys).
 
 Exactness: FastGenome.distance adds, over the representative's genes in its dict order, one
 term per gene the other genome also has, starting from 0.0. The same terms (the same float
 operations, element by element) are laid out in that order with 0.0 where the other genome
 lacks the gene, and summed by ``np.cumsum`` (sequential: x + 0.0 == x), then the disjoint
-count and the division are the same float operations. tests/test_neat_species.py compares
+count and the division are the same float operations. tests/test_neat.py compares
 every distance and every species with neat's own on evolved populations.
 """
 from __future__ import annotations
@@ -44,7 +45,9 @@ _ACTIVATION, _AGGREGATION = attrgetter("activation"), attrgetter("aggregation")
 
 
 class _Layout:
-    """The genes of a list of genomes as dense arrays (one row a genome, one column a gene key).
+    """The genes of a list of genomes as flat arrays: one entry a gene, with its genome's row and
+    its key's column (keys numbered in the order first seen). Memory grows with the genes, not
+    with genomes x distinct keys.
 
     (One pass over every gene of the population: map/attrgetter, no Python loop a gene.)
     """
@@ -66,23 +69,15 @@ class _Layout:
             n_act.extend(map(code, map(_ACTIVATION, nodes.values())))
             n_agg.extend(map(code, map(_AGGREGATION, nodes.values())))
             n_count.append(len(nodes))
-        n, kc, kn = len(genomes), max(len(self.ckey), 1), max(len(self.nkey), 1)
+        self.n_genomes = len(genomes)
         self.c_count, self.n_count = np.asarray(c_count, np.intp), np.asarray(n_count, np.intp)
         self.c_start = np.concatenate([[0], np.cumsum(self.c_count)])
         self.n_start = np.concatenate([[0], np.cumsum(self.n_count)])
         self.c_list = (np.asarray(c_cols, np.intp), np.asarray(c_w, float), np.asarray(c_e, bool))
         self.n_list = (np.asarray(n_cols, np.intp), np.array(n_vals, float).T.copy(),
                        np.stack([np.asarray(n_act, np.intp), np.asarray(n_agg, np.intp)], axis=1))
-        self.cw = np.zeros((n, kc))
-        self.ce = np.zeros((n, kc), bool)
-        self.cp = np.zeros((n, kc), bool)
-        rows, cols = np.repeat(np.arange(n), self.c_count), self.c_list[0]
-        self.cw[rows, cols], self.ce[rows, cols], self.cp[rows, cols] = self.c_list[1], self.c_list[2], True
-        self.nv = np.zeros((n, kn, 3))
-        self.nc = np.full((n, kn, 2), -1, np.intp)
-        self.np_ = np.zeros((n, kn), bool)
-        rows, cols = np.repeat(np.arange(n), self.n_count), self.n_list[0]
-        self.nv[rows, cols], self.nc[rows, cols], self.np_[rows, cols] = self.n_list[1], self.n_list[2], True
+        self.c_rows = np.repeat(np.arange(self.n_genomes), self.c_count)
+        self.n_rows = np.repeat(np.arange(self.n_genomes), self.n_count)
 
     def own(self, i: int):
         """(connection columns, weights, enabled, node columns, values, codes) of row i, in dict order."""
@@ -102,42 +97,59 @@ class _Layout:
                 np.asarray([(self.code.get(n.activation, -2), self.code.get(n.aggregation, -2))
                             for n in nodes], np.intp).reshape(-1, 2))
 
+    def _shared(self, rep_cols, out_row, gene_rows, gene_cols, n_keys):
+        """(gene index, output row, position in the rep's genes) of every gene of an asked-for row
+        whose key the rep has too."""
+        at = np.full(n_keys, -1, np.intp)
+        known = rep_cols >= 0
+        at[rep_cols[known]] = np.flatnonzero(known)
+        pos, row = at[gene_cols], out_row[gene_rows]
+        genes = np.flatnonzero((pos >= 0) & (row >= 0))
+        return genes, row[genes], pos[genes]
+
     def distances(self, form, rows: np.ndarray, gconf) -> np.ndarray:
-        """FastGenome.distance(rep, genome of each row) for the rep whose `form` is given."""
+        """FastGenome.distance(rep, genome of each row) for the rep whose `form` is given.
+
+        Each term is laid out at (asked-for row, position of the gene in the rep's dict order),
+        0.0 where the row lacks the gene, and summed left to right."""
         ccols, cw, ce, ncols, nv, nc = form
         disjoint_coef = gconf.compatibility_disjoint_coefficient
         wcoef = gconf.compatibility_weight_coefficient
+        m = len(rows)
+        out_row = np.full(self.n_genomes, -1, np.intp)
+        out_row[rows] = np.arange(m)
         # nodes: d = |db| + |dr|; d += |dt|; d += activation differs; d += aggregation differs; sum of d * w
-        known = ncols >= 0
-        r, at = rows[:, None], np.where(known, ncols, 0)[None, :]
-        present = self.np_[r, at] & known
-        other = self.nv[r, at]
-        codes = self.nc[r, at]
-        d = np.abs(nv[:, 0] - other[..., 0]) + np.abs(nv[:, 1] - other[..., 1])
-        d = d + np.abs(nv[:, 2] - other[..., 2])
-        d = d + (nc[:, 0] != codes[..., 0])
-        d = d + (nc[:, 1] != codes[..., 1])
-        node = _ordered_sum(np.where(present, d * wcoef, 0.0))
-        node = _finish(node, present, len(ncols), self.n_count[rows], disjoint_coef)
-        known = ccols >= 0
-        at = np.where(known, ccols, 0)[None, :]
-        present = self.cp[r, at] & known
-        d = np.abs(cw - self.cw[r, at]) + (ce != self.ce[r, at])
-        conn = _ordered_sum(np.where(present, d * wcoef, 0.0))
-        conn = _finish(conn, present, len(ccols), self.c_count[rows], disjoint_coef)
+        g, r, p = self._shared(ncols, out_row, self.n_rows, self.n_list[0], max(len(self.nkey), 1))
+        other, codes = self.n_list[1][g], self.n_list[2][g]
+        mine, my_codes = nv[p], nc[p]
+        d = np.abs(mine[:, 0] - other[:, 0]) + np.abs(mine[:, 1] - other[:, 1])
+        d = d + np.abs(mine[:, 2] - other[:, 2])
+        d = d + (my_codes[:, 0] != codes[:, 0])
+        d = d + (my_codes[:, 1] != codes[:, 1])
+        node = _finish(_ordered_sum(m, len(ncols), r, p, d * wcoef), r, m, len(ncols),
+                       self.n_count[rows], disjoint_coef)
+        g, r, p = self._shared(ccols, out_row, self.c_rows, self.c_list[0], max(len(self.ckey), 1))
+        d = np.abs(cw[p] - self.c_list[1][g]) + (ce[p] != self.c_list[2][g])
+        conn = _finish(_ordered_sum(m, len(ccols), r, p, d * wcoef), r, m, len(ccols),
+                       self.c_count[rows], disjoint_coef)
         return node + conn
 
 
-def _ordered_sum(terms: np.ndarray) -> np.ndarray:
-    """Row sums added left to right, as a Python loop from 0.0 would (cumsum is sequential)."""
-    if terms.shape[1] == 0:
-        return np.zeros(terms.shape[0])
-    return np.cumsum(terms, axis=1)[:, -1]
+def _ordered_sum(m: int, width: int, rows: np.ndarray, pos: np.ndarray, terms: np.ndarray) -> np.ndarray:
+    """Per row, the terms added left to right in position order, as a Python loop from 0.0 would:
+    laid out (m, width) with 0.0 where a row has no term (x + 0.0 == x), summed by cumsum, which
+    is sequential (numpy's sum is pairwise)."""
+    if width == 0:
+        return np.zeros(m)
+    grid = np.zeros((m, width))
+    grid[rows, pos] = terms
+    return np.cumsum(grid, axis=1)[:, -1]
 
 
-def _finish(total, present, n_mine: int, n_theirs: np.ndarray, disjoint_coef: float) -> np.ndarray:
-    """(sum + disjoint_coef * disjoint) / max(len(mine), len(theirs)); 0.0 if both have no genes."""
-    matched = present.sum(axis=1)
+def _finish(total, rows, m: int, n_mine: int, n_theirs: np.ndarray, disjoint_coef: float) -> np.ndarray:
+    """(sum + disjoint_coef * disjoint) / max(len(mine), len(theirs)); 0.0 if both have no genes
+    (rows: the output row of each shared gene, so their count per row is the matched genes)."""
+    matched = np.bincount(rows, minlength=m)
     disjoint = (n_theirs - matched) + (n_mine - matched)
     larger = np.maximum(n_theirs, n_mine)
     return np.where(larger > 0, (total + disjoint_coef * disjoint) / np.maximum(larger, 1), 0.0)

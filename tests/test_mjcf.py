@@ -169,7 +169,7 @@ def test_build_is_deterministic():
 
 def test_layout_inputs_do_not_change_when_the_character_turns(cm):
     layout = make_layout(cm.spec.dof_names)
-    assert layout.n_inputs == 1 + 2 * 31 + 12 + 4 + 7
+    assert layout.n_inputs == 1 + 2 * 31 + 12 + 4 + 10
     assert layout.n_outputs == 31
     assert len(set(layout.inputs)) == layout.n_inputs
     ib = InputBuilder(cm, layout)
@@ -193,3 +193,54 @@ def test_layout_inputs_do_not_change_when_the_character_turns(cm):
         np.testing.assert_allclose(r, rows[0], atol=1e-9)
     np.testing.assert_allclose(rows[0][layout.index("target:x"):layout.index("target:z") + 1], [0.2, -0.8, 0.1],
                                atol=1e-9)
+
+
+def test_hand_error_sum_integrates_near_the_target_clips_and_resets(cm):
+    from blender_hierneat.sim.physics.layout import (HAND_ERROR_SCALE, HAND_ERROR_SUM_LIMIT, HAND_ERROR_SUM_RADIUS,
+                                                      HAND_ERROR_SUM_SCALE)
+    layout = make_layout(cm.spec.dof_names)
+    ib = InputBuilder(cm, layout)
+    d = mujoco.MjData(cm.model)
+    mujoco.mj_resetDataKeyframe(cm.model, d, 0)
+    mujoco.mj_forward(cm.model, d)
+    he = [layout.index(f"hand_error:{a}") for a in "xyz"]
+    hs = [layout.index(f"hand_error_sum:{a}") for a in "xyz"]
+    hand = d.sensordata[cm.sensor["hand_pos"]].copy()
+    args = (d.qpos[None], d.qvel[None], d.sensordata[None])
+    dt = 1.0 / cm.settings.control_hz
+    near = hand + np.array([0.03, -0.02, 0.01])
+    state = np.zeros((1, 3))
+    x1 = ib(*args, np.array([1.0]), near[None], state)[0]
+    err = x1[he] / HAND_ERROR_SCALE
+    assert 0.0 < np.linalg.norm(err) < HAND_ERROR_SUM_RADIUS
+    np.testing.assert_allclose(x1[hs], err * dt * HAND_ERROR_SUM_SCALE, rtol=1e-12)
+    x2 = ib(*args, np.array([1.0]), near[None], state)[0]
+    np.testing.assert_allclose(x2[hs], 2 * err * dt * HAND_ERROR_SUM_SCALE, rtol=1e-12)
+    # held long enough, each axis stops at the limit (anti-windup)
+    for _ in range(int(2 * HAND_ERROR_SUM_LIMIT / (dt * np.abs(err).max())) + 2):
+        x = ib(*args, np.array([1.0]), near[None], state)[0]
+    big = int(np.argmax(np.abs(err)))
+    assert abs(state[0, big]) == HAND_ERROR_SUM_LIMIT
+    assert np.all(np.abs(state) <= HAND_ERROR_SUM_LIMIT)
+    np.testing.assert_allclose(x[hs], state[0] * HAND_ERROR_SUM_SCALE)
+    # a target beyond the radius adds nothing (the swing towards it does not wind the sum up)
+    held = state.copy()
+    far = hand + np.array([0.3, 0.0, 0.0])
+    ib(*args, np.array([1.0]), far[None], state)
+    np.testing.assert_array_equal(state, held)
+    # outside a reach phase: reset, and the inputs are 0
+    x = ib(*args, np.array([0.0]), near[None], state)[0]
+    assert np.all(state == 0.0) and np.all(x[hs] == 0.0)
+    # a caller without state gets 0
+    x = ib(*args, np.array([1.0]), near[None])[0]
+    assert np.all(x[hs] == 0.0) and np.any(x[he] != 0.0)
+    # for a rig with twice the arm, radius and clip are twice as long
+    ib2 = InputBuilder(cm, layout, reach_scale=2.0)
+    mid = hand + np.array([1.5 * HAND_ERROR_SUM_RADIUS, 0.0, 0.0])
+    s1, s2 = np.zeros((1, 3)), np.zeros((1, 3))
+    ib(*args, np.array([1.0]), mid[None], s1)
+    ib2(*args, np.array([1.0]), mid[None], s2)
+    assert np.all(s1 == 0.0) and np.any(s2 != 0.0)
+    for _ in range(int(4 * HAND_ERROR_SUM_LIMIT / (dt * 1.5 * HAND_ERROR_SUM_RADIUS)) + 2):
+        ib2(*args, np.array([1.0]), mid[None], s2)
+    assert np.abs(s2).max() == 2 * HAND_ERROR_SUM_LIMIT

@@ -148,7 +148,9 @@ def test_seed_connections_start_every_genome_at_zero():
     non_bias = [(i, o) for i, o in reach if i != -1]
     assert {o for _, o in non_bias} == arm
     assert {layout.inputs[-i - 1] for i, _ in non_bias} == {"reach", "target:x", "target:y", "target:z",
-                                                           "hand_error:x", "hand_error:y", "hand_error:z"}
+                                                           "hand_error:x", "hand_error:y", "hand_error:z",
+                                                           "hand_error_sum:x", "hand_error_sum:y",
+                                                           "hand_error_sum:z"}
     stand = seed_pairs(spec, layout, default_task("standing"), task_inputs(layout, "standing"))
     # posing and standing never read the reach inputs
     assert not any(layout.inputs[-i - 1].startswith(("reach", "target:", "hand_error")) for i, _ in stand)

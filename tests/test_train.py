@@ -407,6 +407,45 @@ def test_bad_controller_files_are_rejected(trained, tmp_path, case):
         Controller.load(str(_bad(path, tmp_path, fn)))
 
 
+def _written_before_hand_error_sum(d):
+    """The same controller as a version before the hand_error_sum inputs would have written it."""
+    from blender_hierneat.sim.physics.layout import INPUTS_ADDED_LAST
+
+    d["layout"]["inputs"] = [n for n in d["layout"]["inputs"] if n not in INPUTS_ADDED_LAST]
+    n = len(d["layout"]["inputs"])
+    for m in d["modules"]:
+        m["genome"]["num_inputs"] = n
+        # connections from the new inputs (random initial ones: masked, as no module reads them)
+        m["genome"]["connections"] = [c for c in m["genome"]["connections"] if c["in"] >= -n]
+
+
+def test_a_controller_written_before_hand_error_sum_loads_as_the_same_controller(trained, tmp_path):
+    _, ctl, path, _ = trained
+    old = _bad(path, tmp_path, _written_before_hand_error_sum)
+    loaded = Controller.load(str(old))
+    assert loaded.layout == ctl.layout
+    assert [m.inputs for m in loaded.modules] == [m.inputs for m in ctl.modules]
+    x = np.random.default_rng(2).normal(size=(5, ctl.layout.n_inputs))
+    assert build_network(loaded.layout, loaded.modules, copies=5).activate(x).tobytes() == \
+        build_network(ctl.layout, ctl.modules, copies=5).activate(x).tobytes()
+    assert Controller.from_json(loaded.to_json()).to_json() == loaded.to_json()   # saved in today's layout
+    n_old = len(json.loads(old.read_text())["layout"]["inputs"])
+    # but nothing of it may read an input its layout did not have
+    def reads_new_input(d):
+        _written_before_hand_error_sum(d)
+        d["modules"][0]["inputs"].append("hand_error_sum:x")
+
+    def connects_new_input(d):
+        _written_before_hand_error_sum(d)
+        _genome(d, 0)["connections"].append({**_genome(d, 0)["connections"][0], "in": -(n_old + 1),
+                                             "innovation": 99999})
+
+    with pytest.raises(ControllerError, match="inputs must be names"):
+        Controller.load(str(_bad(path, tmp_path, reads_new_input)))
+    with pytest.raises(ControllerError, match="dangling|input|layout"):
+        Controller.load(str(_bad(path, tmp_path, connects_new_input)))
+
+
 def test_cyclic_and_truncated_and_oversized_controllers(trained, tmp_path):
     _, ctl, path, _ = trained
     d = json.loads(open(path).read())

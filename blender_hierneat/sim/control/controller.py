@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Optional, Sequence
 
-from ..physics.layout import CONTROL_INPUTS, Layout, make_layout
+from ..physics.layout import CONTROL_INPUTS, Layout, earlier_inputs, make_layout
 from ..physics.mjcf import CompiledModel, SimSettings, build_mjcf, compile_model
 from ..neat.genome import ControllerError, NeatSettings, make_neat_config
 from ..neat.network import compile_networks
@@ -146,7 +146,9 @@ class Controller:
             raise ControllerError(f"controller sim settings: {exc}") from None
         layout = make_layout(spec.dof_names)
         lay = d["layout"]
-        if not isinstance(lay, dict) or list(lay.get("inputs", [])) != list(layout.inputs) \
+        stored = list(lay.get("inputs", [])) if isinstance(lay, dict) else None
+        earlier = stored == list(earlier_inputs(layout))      # written before the last inputs were added
+        if stored is None or (stored != list(layout.inputs) and not earlier) \
                 or list(lay.get("outputs", [])) != list(layout.outputs):
             raise ControllerError("controller layout does not match this version's layout for its rig "
                                   "(inputs/outputs differ in names or order)")
@@ -168,9 +170,11 @@ class Controller:
             except (KeyError, TypeError, ValueError) as exc:
                 raise ControllerError(f"{where}: bad task or NEAT settings: {exc}") from None
             inputs = m.get("inputs")
-            if not isinstance(inputs, list) or any(x not in layout.inputs for x in inputs):
+            if not isinstance(inputs, list) or any(x not in stored for x in inputs):
                 raise ControllerError(f"{where}: inputs must be names from the layout")
-            config = make_neat_config(layout.n_inputs, layout.n_outputs, neat_settings)
+            # an earlier file's genome is read against its own layout: its input keys keep their
+            # meaning in today's, where the inputs added since come after them
+            config = make_neat_config(len(stored), layout.n_outputs, neat_settings)
             try:
                 genome = genome_from_dict(m.get("genome"), config)
             except ControllerError as exc:

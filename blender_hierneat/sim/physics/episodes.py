@@ -71,7 +71,6 @@ class EpisodeRunner:
         self.cm = cm
         self.layout = layout
         self.nthread = nthread
-        self.inputs = InputBuilder(cm, layout)
         self._batches: dict[int, object] = {}
         s = cm.sensor
         rest = cm.rest_sensor
@@ -83,6 +82,7 @@ class EpisodeRunner:
         self.substeps = cm.settings.substeps
         self.control_hz = cm.settings.control_hz
         self.scale = task_scale(cm.spec, self.rest_head_z)     # this rig's size: see TaskScale
+        self.inputs = InputBuilder(cm, layout, reach_scale=self.scale.reach)
         self.physics_steps = 0      # physics steps stepped so far, over all episodes (for benchmarks)
 
     def target_pose(self, task: TaskSettings) -> dict:
@@ -186,6 +186,7 @@ class _Episode:
         self.hand_rel = runner.rest_hand_rel(task)
 
         self.reach_world = np.zeros((n, 3))
+        self.error_sum = np.zeros((n, 3))          # the hand_error_sum inputs' state
         self.reach_end: list[list[float]] = [[] for _ in range(n)]
         self.prev_reach = np.zeros(n, bool)
         self.recorded = {"xpos": [], "xquat": [], "qpos": [], "phase": [], "target": [], "force": []} \
@@ -207,7 +208,8 @@ class _Episode:
             self.reach_world[start] = new_world[start]
         if given_world is not None:
             self.reach_world[:] = given_world
-        x = self.runner.inputs(self.qpos, self.qvel, sens, reach.astype(float), self.reach_world)
+        x = self.runner.inputs(self.qpos, self.qvel, sens, reach.astype(float), self.reach_world,
+                               self.error_sum)
         self.ctrl[...] = targets_from_outputs(self.cm, net.activate(x))
 
     def step(self) -> bool:

@@ -16,6 +16,11 @@ Inputs (all float64, roughly unit scale):
                             0 outside the reach phase
   hand_error:x|y|z          reach target minus the right hand, heading frame (m) * 5,
                             0 outside the reach phase
+  hand_error_sum:x|y|z      hand_error (m, unscaled) times the control period, summed over the
+                            steps of this reach phase with the hand within 0.1 m of the target
+                            (m s) * 10, each axis clipped to +-0.2 m s (both lengths times the
+                            rig's arm / the default humanoid's); 0 outside the reach phase. What lets a memoryless network cancel the hand's steady-state
+                            error (integral action); an episode keeps the sum
 Outputs: one per DoF, ``target:<dof>``: the raw network sum, an offset from the
 rest angle; the PD target is ``clip(rest + output, range)``.
 
@@ -39,7 +44,13 @@ FOOT_HEIGHT_SCALE = 5.0
 CONTACT_NEWTONS = 5.0
 TARGET_SCALE = 2.0
 HAND_ERROR_SCALE = 5.0
-CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z", "hand_error:x", "hand_error:y", "hand_error:z")
+HAND_ERROR_SUM_SCALE = 10.0
+HAND_ERROR_SUM_LIMIT = 0.2      # m s, each axis (anti-windup: a target out of reach cannot wind it up)
+HAND_ERROR_SUM_RADIUS = 0.1     # m: summed only this near the target (the swing there does not wind it up)
+CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z", "hand_error:x", "hand_error:y", "hand_error:z",
+                  "hand_error_sum:x", "hand_error_sum:y", "hand_error_sum:z")
+# inputs added at the end of the layout since controllers were first written (see earlier_inputs)
+INPUTS_ADDED_LAST = ("hand_error_sum:x", "hand_error_sum:y", "hand_error_sum:z")
 
 
 @dataclass(frozen=True)
@@ -78,14 +89,25 @@ def make_layout(dof_names) -> Layout:
     return Layout(tuple(inputs), tuple(f"target:{d}" for d in dof_names))
 
 
+def earlier_inputs(layout: Layout) -> tuple[str, ...]:
+    """The inputs of this rig's layout before hand_error_sum was added (2026-12-16). A controller
+    written then loads into today's layout: every input it knew keeps its index (the new ones come
+    last) and no module of it reads the new ones."""
+    return tuple(n for n in layout.inputs if n not in INPUTS_ADDED_LAST)
+
+
 class InputBuilder:
     """Computes the layout's inputs for a batch of simulations from their state.
 
     Arrays: qpos (B, nq), qvel (B, nv), sensordata (B, nsensordata),
     reach (B,), target (B, 3) world. Returns (B, n_inputs) float64.
+
+    ``error_sum`` (B, 3): the episode's hand_error_sum state (m s, heading frame), updated in
+    place: this step's error added during a reach phase, reset to 0 outside it. None (a caller
+    that keeps no state): the hand_error_sum inputs are 0.
     """
 
-    def __init__(self, cm: CompiledModel, layout: Layout):
+    def __init__(self, cm: CompiledModel, layout: Layout, reach_scale: float = 1.0):
         self.cm = cm
         self.layout = layout
         s = cm.sensor
@@ -94,8 +116,12 @@ class InputBuilder:
         # the pelvis frame's axis that points forward at rest (world -Y)
         pq = cm.rest_sensor[s["pelvis_quat"]][None, :]
         self.pelvis_forward = rotate_inverse(pq, np.array([[0.0, -1.0, 0.0]]))[0]
+        self.control_dt = 1.0 / cm.settings.control_hz
+        # the hand_error_sum's radius and clip for this rig's arm (``TaskScale.reach``, 1 for the default humanoid)
+        self.sum_radius = HAND_ERROR_SUM_RADIUS * reach_scale
+        self.sum_limit = HAND_ERROR_SUM_LIMIT * reach_scale
 
-    def __call__(self, qpos, qvel, sensordata, reach, target) -> np.ndarray:
+    def __call__(self, qpos, qvel, sensordata, reach, target, error_sum=None) -> np.ndarray:
         cm, s = self.cm, self.s
         B = len(qpos)
         out = np.empty((B, self.layout.n_inputs))
@@ -126,6 +152,13 @@ class InputBuilder:
         out[:, k + 17:k + 20] = rel * (reach * TARGET_SCALE)[:, None]
         err = to_heading(c, sn, target - sensordata[:, s["hand_pos"]])
         out[:, k + 20:k + 23] = err * (reach * HAND_ERROR_SCALE)[:, None]
+        if error_sum is None:
+            out[:, k + 23:k + 26] = 0.0
+        else:
+            near = (np.linalg.norm(err, axis=1) < self.sum_radius)[:, None]
+            added = np.clip(error_sum + err * self.control_dt, -self.sum_limit, self.sum_limit)
+            error_sum[...] = np.where((reach != 0)[:, None], np.where(near, added, error_sum), 0.0)
+            out[:, k + 23:k + 26] = error_sum * HAND_ERROR_SUM_SCALE
         return out
 
 

@@ -152,7 +152,7 @@ DEFAULT_SCALES = {
 
 BALANCE_INPUTS = ["up:*", "pelvis_angvel:*", "com:*", "com_vel:*"]
 LEG_AND_TRUNK_OUTPUTS = ["@legs", "@trunk", "!@toes"]
-REACH_INPUTS = ["reach", "target:?", "hand_error:*"]
+REACH_INPUTS = ["reach", "target:?", "hand_error:*", "hand_error_sum:*"]
 RIGHT_ARM_OUTPUTS = ["@right_arm"]
 
 

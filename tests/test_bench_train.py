@@ -92,8 +92,11 @@ def test_a_stop_file_ends_a_cli_run_at_its_next_generation_as_done(tmp_path):
 def test_a_reach_error_must_clear_its_target_by_the_margin_as_a_survival_must():
     from blender_hierneat.sim.control.playback import target_met
 
-    figs = {"reach_error_m": 0.048, "reach_error_se_m": 0.004, "reach_falls": 0, "standing_survival": 1.0}
+    from blender_hierneat.sim.control.playback import DEFAULT_TARGETS
+
+    t = DEFAULT_TARGETS["reach_error_m"]
+    figs = {"reach_error_m": t - 0.002, "reach_error_se_m": 0.004, "reach_falls": 0, "standing_survival": 1.0}
     assert target_met("reaching", figs)                                  # evaluate: the figure itself
-    assert not target_met("reaching", figs, trials=40, margin_se=1.0)   # training's check: 0.052 > 0.05
-    assert target_met("reaching", {**figs, "reach_error_m": 0.045}, trials=40, margin_se=1.0)
+    assert not target_met("reaching", figs, trials=40, margin_se=1.0)   # training's check: t + 0.002 > t
+    assert target_met("reaching", {**figs, "reach_error_m": t - 0.005}, trials=40, margin_se=1.0)
     assert not target_met("reaching", {**figs, "reach_falls": 1})

@@ -9,7 +9,7 @@ import os
 import pytest
 
 from blender_hierneat.sim.control.controller import Controller
-from blender_hierneat.sim.control.playback import evaluate_controller
+from blender_hierneat.sim.control.playback import DEFAULT_TARGETS, evaluate_controller
 from conftest import RIGS
 
 PRETRAINED = os.path.join(RIGS, "humanoid16_controller.json")
@@ -33,7 +33,7 @@ def test_it_is_the_default_hierarchy(ctl):
 
 
 def test_posing(figures):
-    assert figures["posing_rms_rad"] <= 0.05
+    assert figures["posing_rms_rad"] <= DEFAULT_TARGETS["posing_rms_rad"]
 
 
 def test_standing_survives_pushes_better_than_pd_alone(figures):
@@ -44,7 +44,7 @@ def test_standing_survives_pushes_better_than_pd_alone(figures):
 def test_reaching_module_brings_the_hand_closer(ctl, figures):
     without = evaluate_controller(ctl, enabled=["posing", "standing"], trials=20, seed=424242,
                                   include_pd_baseline=False)
-    assert figures["reach_error_m"] <= 0.05          # median over >= 3 reach-and-return cycles per trial
+    assert figures["reach_error_m"] <= DEFAULT_TARGETS["reach_error_m"]   # median over >= 3 cycles per trial
     assert figures["reach_cycles_completed"] >= 3 * 20
     assert figures["reach_falls"] == 0
     assert without["reach_error_m"] > 5 * figures["reach_error_m"]

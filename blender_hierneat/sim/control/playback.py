@@ -39,7 +39,7 @@ def controller_network(ctl: Controller, enabled: Optional[Sequence[str]] = None,
 DEFAULT_TARGETS = {
     "posing_rms_rad": 0.05,       # posing: RMS over J at the end of a posing episode (median), at most
     "standing_survival": 0.90,    # standing: fraction of pushed episodes without a fall, at least (and above PD alone)
-    "reach_error_m": 0.05,        # reaching: median hand-target distance at the end of reach phases, at most
+    "reach_error_m": 0.025,       # reaching: median hand-target distance at the end of reach phases, at most
     "reach_falls": 0,             # reaching: trials that fell, at most
 }
 

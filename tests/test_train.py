@@ -446,6 +446,22 @@ def test_a_controller_written_before_hand_error_sum_loads_as_the_same_controller
         Controller.load(str(_bad(path, tmp_path, connects_new_input)))
 
 
+def test_only_a_module_that_reads_the_inputs_added_last_has_pins_for_them(spec):
+    """Posing and standing evolve in the earlier layout's pins (as before the hand-error sum), so
+    adding reach inputs reshuffles no other module's random connections; reaching has them all."""
+    from blender_hierneat.sim.physics.layout import INPUTS_ADDED_LAST, earlier_inputs
+
+    t = Trainer(spec, tiny(modules=("posing", "standing", "reaching")), workers=1)
+    n_early = len(earlier_inputs(t.layout))
+    assert n_early == t.layout.n_inputs - len(INPUTS_ADDED_LAST)
+    for stage, pins in (("posing", n_early), ("standing", n_early), ("reaching", t.layout.n_inputs)):
+        gc = t.stage_config(stage).genome_config
+        assert gc.num_inputs == pins
+        assert sorted(gc.input_keys) == list(range(-pins, 0))      # what mutations draw new inputs from
+    base = Trainer(spec, tiny(modules=("reaching",), baseline=True), workers=1)
+    assert base.stage_config(base.settings.stages()[0][0]).genome_config.num_inputs == base.layout.n_inputs
+
+
 def test_cyclic_and_truncated_and_oversized_controllers(trained, tmp_path):
     _, ctl, path, _ = trained
     d = json.loads(open(path).read())

@@ -32,7 +32,7 @@ from ..control.playback import (DEFAULT_TARGETS, ZeroNet, posing_figures, reachi
                                target_met, target_rank)
 from ..physics.episodes import Cancelled, EpisodeRunner  # noqa: F401  (Cancelled is part of this module's API)
 from .events import EventLog, JobReporter
-from ..physics.layout import make_layout
+from ..physics.layout import INPUTS_ADDED_LAST, earlier_inputs, make_layout
 from ..physics.mjcf import SimSettings, build_mjcf, compile_model
 from ..neat.evolution import Evolution
 from ..neat.genome import ControllerError, NeatSettings, make_neat_config
@@ -178,6 +178,18 @@ class Trainer:
             self.final_pool = [copy.deepcopy(g) for g in ranked[: self.settings.final_candidates]]
         return fitness
 
+    def stage_config(self, stage: str):
+        """The NEAT config a stage's population evolves in: one input pin per layout input, except
+        that a stage whose task reads none of the inputs added last (``INPUTS_ADDED_LAST``) gets
+        only the earlier layout's pins. So an input added for one module does not reshuffle the
+        random initial connections and mutations of the others: posing and standing evolve bit
+        for bit as before the hand-error sum existed. (Their genomes' keys mean the same in the
+        full layout, where the added inputs come last.)"""
+        reads = task_inputs(self.layout, self.settings.stage_task(stage))
+        pins = self.layout.n_inputs if any(n in INPUTS_ADDED_LAST for n in reads) \
+            else len(earlier_inputs(self.layout))
+        return make_neat_config(pins, self.layout.n_outputs, self.neat_settings(stage))
+
     def neat_settings(self, stage: Optional[str] = None) -> NeatSettings:
         """The settings' NEAT settings of a stage, scaled to this rig (see neat_for_rig)."""
         return neat_for_rig(self.settings.neat_settings(stage), self.layout)
@@ -195,8 +207,7 @@ class Trainer:
             task = s.stage_task(stage)
             fmax = fitness_max(task)
             if self.evolution is None:
-                config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings(stage))
-                self.evolution = Evolution.create(config, seed=derive_seed(s.seed, stage, "neat"))
+                self.evolution = Evolution.create(self.stage_config(stage), seed=derive_seed(s.seed, stage, "neat"))
                 if s.seed_connections:
                     allowed = task_inputs(self.layout, task)
                     pairs = sorted({p for t in s.stage_seed_tasks(stage)
@@ -482,8 +493,8 @@ class Trainer:
         config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings())
         if d.get("evolution") is not None:
             stage = settings.stages()[self.stage_index][0]
+            self.evolution = Evolution.from_dict(d["evolution"], self.stage_config(stage))
             config = make_neat_config(self.layout.n_inputs, self.layout.n_outputs, self.neat_settings(stage))
-            self.evolution = Evolution.from_dict(d["evolution"], config)
         self.final_pool = [genome_from_dict(g, config) for g in d.get("final_pool", [])]
         best_check = d.get("best_check")     # absent in checkpoints from before it existed
         if best_check is not None:

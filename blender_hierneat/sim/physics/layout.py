@@ -19,7 +19,8 @@ Inputs (all float64, roughly unit scale):
   hand_error_sum:x|y|z      hand_error (m, unscaled) times the control period, summed over the
                             steps of this reach phase with the hand within 0.1 m of the target
                             (m s) * 10, each axis clipped to +-0.2 m s (both lengths times the
-                            rig's arm / the default humanoid's); 0 outside the reach phase. What lets a memoryless network cancel the hand's steady-state
+                            rig's arm / the default humanoid's); 0 outside the reach phase.
+                            What lets a memoryless network cancel the hand's steady-state
                             error (integral action); an episode keeps the sum
 Outputs: one per DoF, ``target:<dof>``: the raw network sum, an offset from the
 rest angle; the PD target is ``clip(rest + output, range)``.
@@ -47,10 +48,10 @@ HAND_ERROR_SCALE = 5.0
 HAND_ERROR_SUM_SCALE = 10.0
 HAND_ERROR_SUM_LIMIT = 0.2      # m s, each axis (anti-windup: a target out of reach cannot wind it up)
 HAND_ERROR_SUM_RADIUS = 0.1     # m: summed only this near the target (the swing there does not wind it up)
-CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z", "hand_error:x", "hand_error:y", "hand_error:z",
-                  "hand_error_sum:x", "hand_error_sum:y", "hand_error_sum:z")
 # inputs added at the end of the layout since controllers were first written (see earlier_inputs)
 INPUTS_ADDED_LAST = ("hand_error_sum:x", "hand_error_sum:y", "hand_error_sum:z")
+CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z",
+                  "hand_error:x", "hand_error:y", "hand_error:z") + INPUTS_ADDED_LAST
 
 
 @dataclass(frozen=True)
@@ -103,8 +104,8 @@ class InputBuilder:
     reach (B,), target (B, 3) world. Returns (B, n_inputs) float64.
 
     ``error_sum`` (B, 3): the episode's hand_error_sum state (m s, heading frame), updated in
-    place: this step's error added during a reach phase, reset to 0 outside it. None (a caller
-    that keeps no state): the hand_error_sum inputs are 0.
+    place: this step's error added during a reach phase while the hand is near the target, reset
+    to 0 outside a reach phase. None (a caller that keeps no state): the hand_error_sum inputs are 0.
     """
 
     def __init__(self, cm: CompiledModel, layout: Layout, reach_scale: float = 1.0):

@@ -568,3 +568,34 @@ def test_a_diverging_or_nan_individual_fails_with_fitness_zero_and_the_others_go
     assert np.all(res.fitness[::2] == 0.0)
     assert np.all(res.fitness[1::2] > 0.0) and np.all(np.isfinite(res.fitness))
     assert res.survived[1] == res.survived[3] > res.survived[0]
+
+
+def test_a_standing_module_worse_than_the_modules_before_it_alone_misses_its_target():
+    from blender_hierneat.sim.control.playback import target_met
+
+    figs = {"standing_survival": 0.95, "pd_only_standing_survival": 0.5}
+    assert target_met("standing", figs, trials=40, margin_se=1.0)
+    assert target_met("standing", {**figs, "below_only_standing_survival": 0.95}, trials=40, margin_se=1.0)
+    assert not target_met("standing", {**figs, "below_only_standing_survival": 0.975}, trials=40, margin_se=1.0)
+
+
+def test_a_standing_check_measures_the_modules_before_it_alone_on_its_episodes():
+    """below_only_standing_survival is the frozen posing module's survival (PD under it) on the very
+    validation episodes the check uses, measured once per stage."""
+    from blender_hierneat.sim.control.playback import standing_figures
+    from blender_hierneat.sim.training.trainer import derive_seed
+
+    ctl = Controller.load(f"{ROOT}/blender_hierneat/rigs/humanoid16_controller.json")
+    posing, standing = ctl.modules[:2]
+    tr = Trainer(ctl.spec, TrainSettings(seed=5, modules=["posing", "standing"], validation_trials=4), workers=1)
+    tr.frozen = [posing]
+    figs = tr.check_target("standing", standing)["figures"]
+    seeds = [derive_seed(5, "standing", "validate", i) for i in range(4)]
+    alone = standing_figures(tr.runner, build_network(ctl.layout, [posing], copies=4), standing.task, seeds,
+                             pd_baseline=False)["standing_survival"]
+    assert figs["below_only_standing_survival"] == alone
+    runs = []
+    real = tr.runner.run
+    tr.runner.run = lambda *a, **k: runs.append(1) or real(*a, **k)
+    assert tr.check_target("standing", standing)["figures"] == figs
+    assert len(runs) == 1       # only the module itself: PD alone and the modules below are cached

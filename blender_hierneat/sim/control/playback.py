@@ -38,7 +38,8 @@ def controller_network(ctl: Controller, enabled: Optional[Sequence[str]] = None,
 # whose seeds no selection used. Training stops a module when its target is met.
 DEFAULT_TARGETS = {
     "posing_rms_rad": 0.05,       # posing: RMS over J at the end of a posing episode (median), at most
-    "standing_survival": 0.90,    # standing: fraction of pushed episodes without a fall, at least (and above PD alone)
+    "standing_survival": 0.90,    # standing: fraction of pushed episodes without a fall, at least (and above
+                                  # PD alone, and no worse than the modules before it alone)
     "reach_error_m": 0.025,       # reaching: median hand-target distance at the end of reach phases, at most
     "reach_falls": 0,             # reaching: trials that fell, at most
 }
@@ -91,7 +92,8 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
                margin_se: float = 0.0) -> bool:
     """Whether ``figures`` meet the behaviour target of a module with task ``task_name``.
 
-    posing: posing_rms_rad <= target. standing: standing_survival >= target and above PD alone.
+    posing: posing_rms_rad <= target. standing: standing_survival >= target, above PD alone and
+    (if measured) no worse than the modules before it alone (``below_only_standing_survival``).
     reaching: reach_error_m <= target and reach_falls <= target, and (if measured) the whole
     hierarchy still stands (standing_survival >= target, no margin): reaching must not undo standing.
     ``margin_se`` (with ``trials``): a survival must clear its target by that many binomial standard
@@ -108,7 +110,8 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
         return figures["posing_rms_rad"] <= t["posing_rms_rad"]
     if task_name == "standing":
         return (survives(figures["standing_survival"])
-                and figures["standing_survival"] > figures.get("pd_only_standing_survival", -1.0))
+                and figures["standing_survival"] > figures.get("pd_only_standing_survival", -1.0)
+                and figures["standing_survival"] >= figures.get("below_only_standing_survival", -1.0))
     if task_name == "reaching":
         err = figures["reach_error_m"]
         spare = margin_se * (figures.get("reach_error_se_m") or 0.0) if trials else 0.0

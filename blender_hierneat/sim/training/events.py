@@ -143,6 +143,8 @@ def target_line(ev: dict) -> str:
             parts.append(f"{k} {figs[k]} {op} {v}{spare}")
     if "standing_survival" in target and "pd_only_standing_survival" in figs:
         parts.append(f"PD alone {figs['pd_only_standing_survival']}")
+    if "standing_survival" in target and "below_only_standing_survival" in figs:
+        parts.append(f"modules before it alone {figs['below_only_standing_survival']}")
     verdict = "target met at generation" if ev.get("target_met") else "target NOT met in"
     n = ev.get("generations_run")
     kept = ev.get("kept") or {}

@@ -147,7 +147,7 @@ class Trainer:
         # the running module's best checked choice so far (see _best_checked): generation, check,
         # genome (dict); JSON, kept in checkpoints
         self.best_check: Optional[dict] = None
-        self._pd_cache: dict = {}           # PD-alone survival on validation episodes
+        self._survival_cache: dict = {}           # PD-alone / modules-below survival on validation episodes
 
     @property
     def events(self) -> EventLog:
@@ -322,9 +322,13 @@ class Trainer:
                                derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
                 figures.update(standing_figures(self.runner, net, stand_task, stand_seeds, pd_baseline=False))
                 figures["pd_only_standing_survival"] = self._pd_only_survival(stand_task, stand_seeds)
+                if task.name == "standing" and self.frozen:
+                    # and no worse than the modules before it alone (measured: a retrain's standing
+                    # met 90 % on its check while posing alone stood 98.5 % of 200 unseen episodes)
+                    figures["below_only_standing_survival"] = self._below_only_survival(stand_task, stand_seeds)
         met = target_met(task.name, figures, targets, trials=n, margin_se=s.target_margin_se)
         return {"met": bool(met), "figures": figures, "target": target,
-                "generations_run": self.evolution.generation}
+                "generations_run": self.evolution.generation if self.evolution is not None else None}
 
     def _best_checked(self, stage: str, best: Module, check: dict, at_cap: bool) -> tuple[Module, dict]:
         """The module's choice when ``check`` (of ``best``) missed its target.
@@ -369,12 +373,23 @@ class Trainer:
         return best, check
 
     def _pd_only_survival(self, task: TaskSettings, seeds: Sequence[int]) -> float:
-        key = (json.dumps(task.to_dict(), sort_keys=True, default=str), tuple(seeds))
-        if key not in self._pd_cache:   # the same episodes at every check: measured once
-            zero = ZeroNet(self.layout.n_outputs)
-            self._pd_cache[key] = standing_figures(self.runner, zero, task, seeds,
+        return self._survival_once("pd", ZeroNet(self.layout.n_outputs), task, seeds)
+
+    def _below_only_survival(self, task: TaskSettings, seeds: Sequence[int]) -> float:
+        """Survival of the frozen modules alone (the module under training adding nothing)."""
+        names = tuple(m.name for m in self.frozen)
+        return self._survival_once(("below",) + names, lambda: build_network(self.layout, self.frozen,
+                                                                           copies=len(seeds)), task, seeds)
+
+    def _survival_once(self, what, net, task: TaskSettings, seeds: Sequence[int]) -> float:
+        """standing_survival of ``net`` (or of ``net()``) on ``seeds``, measured once: every check
+        of a stage uses the same episodes, and what is measured here does not change within it."""
+        key = (what, json.dumps(task.to_dict(), sort_keys=True, default=str), tuple(seeds))
+        if key not in self._survival_cache:
+            net = net() if callable(net) else net
+            self._survival_cache[key] = standing_figures(self.runner, net, task, seeds,
                                                    pd_baseline=False)["standing_survival"]
-        return self._pd_cache[key]
+        return self._survival_cache[key]
 
     def choose_final(self, stage: str, task: TaskSettings) -> Module:
         """Re-evaluate the top genomes of the last generation on held-out episodes; keep the best."""

@@ -225,7 +225,7 @@ def test_hand_error_sum_integrates_near_the_target_clips_and_resets(cm):
     np.testing.assert_allclose(x[hs], state[0] * HAND_ERROR_SUM_SCALE)
     # a target beyond the radius adds nothing (the swing towards it does not wind the sum up)
     held = state.copy()
-    far = hand + np.array([0.3, 0.0, 0.0])
+    far = hand + np.array([2 * HAND_ERROR_SUM_RADIUS, 0.0, 0.0])
     ib(*args, np.array([1.0]), far[None], state)
     np.testing.assert_array_equal(state, held)
     # outside a reach phase: reset, and the inputs are 0

@@ -25,7 +25,7 @@ time and generations to each target.  Held-out seeds are small integers from
 700000 up; training derives its episode seeds by sha256.
 
 ``--from-json`` only rewrites docs/paper.md and the figure from saved raw
-figures (it also folds in docs/robustness.json and docs/push_study.json when
+figures (it also folds in docs/robustness.json, docs/push_study.json and docs/push_limits.json when
 they exist).
 """
 from __future__ import annotations
@@ -550,6 +550,7 @@ def write_markdown(raw: dict, path: str) -> None:
     L += json_markdown(os.path.join(os.path.dirname(path), "speciation_probe.json"))
     L += robustness_section(os.path.join(os.path.dirname(path), "robustness.json"))
     L += push_study_section(os.path.join(os.path.dirname(path), "push_study.json"))
+    L += json_markdown(os.path.join(os.path.dirname(path), "push_limits.json"))
     atomic_write_text(path, "\n".join(L) + "\n")
 
 

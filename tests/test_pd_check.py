@@ -111,3 +111,25 @@ def test_feet_without_a_support_polygon_are_named_without_a_bogus_distance():
     text = check.text()
     assert "no support polygon at rest" in text and "inf" not in text and "-100" not in text
     assert json.loads(json.dumps(check.to_dict()))["com_margin_m"] is None
+
+
+def test_polygon_reach_is_the_distance_to_the_edge_along_a_direction():
+    from blender_hierneat.sim.physics.pd_check import polygon_reach
+
+    box = convex_hull(np.array([[-0.1, -0.2], [0.1, -0.2], [0.1, 0.1], [-0.1, 0.1]]))
+    p = np.zeros(2)
+    assert polygon_reach(box, p, np.array([1.0, 0.0])) == pytest.approx(0.1)
+    assert polygon_reach(box, p, np.array([0.0, -3.0])) == pytest.approx(0.2)      # any length of direction
+    assert polygon_reach(box, p, np.array([0.0, 1.0])) == pytest.approx(0.1)
+    assert polygon_reach(box, p, np.array([1.0, 1.0])) == pytest.approx(0.1 * np.sqrt(2))   # the corner
+    assert polygon_reach(box, np.array([0.05, 0.0]), np.array([1.0, 0.0])) == pytest.approx(0.05)
+
+
+def test_the_default_rig_stands_on_a_polygon_around_its_centre_of_mass():
+    from blender_hierneat.sim.physics.pd_check import polygon_reach, rest_support
+    from blender_hierneat.sim.rig.spec import RigSpec
+
+    hull, com = rest_support(compile_model(RigSpec.load(DEFAULT_RIG)))
+    assert len(hull) >= 4 and polygon_margin(hull, com[:2]) > 0.05 and 0.8 < com[2] < 1.2
+    front, back = polygon_reach(hull, com[:2], np.array([0.0, -1.0])), polygon_reach(hull, com[:2], np.array([0.0, 1.0]))
+    assert front > back > 0.0     # it faces -y: the toes are in front of the centre of mass, the heels close behind

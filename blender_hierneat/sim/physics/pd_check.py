@@ -123,6 +123,41 @@ def polygon_margin(hull: np.ndarray, p: np.ndarray) -> float:
     return margin
 
 
+def polygon_reach(hull: np.ndarray, p: np.ndarray, direction: np.ndarray) -> float:
+    """How far (m) from ``p`` (inside a convex CCW polygon) the polygon's edge is along ``direction``."""
+    u = np.asarray(direction, float) / np.linalg.norm(direction)
+    best = math.inf
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        e = b - a
+        n = np.array([-e[1], e[0]]) / np.linalg.norm(e)     # inward normal
+        toward = -float(np.dot(u, n))                      # > 0: moving along u approaches this edge
+        if toward > 1e-12:
+            best = min(best, float(np.dot(p - a, n)) / toward)
+    return best
+
+
+def rest_support(cm: CompiledModel) -> tuple[np.ndarray, np.ndarray]:
+    """(support polygon at rest (CCW hull of the floor-level collider points, xy), centre of mass (xyz))."""
+    m, d = _at_rest(cm)
+    return _hull(m, d), d.sensordata[cm.sensor["com"]].copy()
+
+
+def _at_rest(cm: CompiledModel):
+    """(model, data at the home keyframe, forward-computed)."""
+    import mujoco
+
+    m = cm.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    return m, d
+
+
+def _hull(m, d) -> np.ndarray:
+    support = _support_points(m, d)
+    return convex_hull(np.array(support)) if support else np.zeros((0, 2))
+
+
 # ------------------------------------------------------------------ the report
 @dataclass
 class ExcludedPair:
@@ -214,20 +249,13 @@ def _support_points(m, d) -> list[np.ndarray]:
 
 def _rest_state(cm: CompiledModel):
     """At home: character-character contacts (body pairs), the support polygon, COM xy."""
-    import mujoco
-
-    m = cm.model
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    mujoco.mj_forward(m, d)
+    m, d = _at_rest(cm)
     touching = set()
     for c in d.contact[:d.ncon]:
         b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
         if b1 and b2:
             touching.add(tuple(sorted((m.body(b1).name, m.body(b2).name))))
-    support = _support_points(m, d)
-    hull = convex_hull(np.array(support)) if support else np.zeros((0, 2))
-    return sorted(touching), hull, d.sensordata[cm.sensor["com"]][:2].copy()
+    return sorted(touching), _hull(m, d), d.sensordata[cm.sensor["com"]][:2].copy()
 
 
 def check_rig(spec, seconds: float = 20.0, settings: Optional[SimSettings] = None,

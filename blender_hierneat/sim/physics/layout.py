@@ -47,8 +47,8 @@ TARGET_SCALE = 2.0
 HAND_ERROR_SCALE = 5.0
 HAND_ERROR_SUM_SCALE = 10.0
 HAND_ERROR_SUM_LIMIT = 0.2      # m s, each axis (anti-windup: a target out of reach cannot wind it up)
-HAND_ERROR_SUM_RADIUS = 0.3     # m: summed only this near the target (the first of the swing does not wind it
-                                # up). Was 0.1: the hand then stalled 10-25 cm off at the top of the trained range
+HAND_ERROR_SUM_RADIUS = 0.3     # m: summed only this near the target (the start of a swing does not wind it up).
+                                # Was 0.1: the hand then stalled 10-25 cm off at the top of the trained range
 # inputs added at the end of the layout since controllers were first written (see earlier_inputs)
 INPUTS_ADDED_LAST = ("hand_error_sum:x", "hand_error_sum:y", "hand_error_sum:z")
 CONTROL_INPUTS = ("reach", "target:x", "target:y", "target:z",

@@ -147,7 +147,7 @@ class Trainer:
         # the running module's best checked choice so far (see _best_checked): generation, check,
         # genome (dict); JSON, kept in checkpoints
         self.best_check: Optional[dict] = None
-        self._survival_cache: dict = {}           # PD-alone / modules-below survival on validation episodes
+        self._survival_cache: dict = {}     # PD-alone / modules-below survival on validation episodes
 
     @property
     def events(self) -> EventLog:
@@ -388,7 +388,7 @@ class Trainer:
         if key not in self._survival_cache:
             net = net() if callable(net) else net
             self._survival_cache[key] = standing_figures(self.runner, net, task, seeds,
-                                                   pd_baseline=False)["standing_survival"]
+                                                         pd_baseline=False)["standing_survival"]
         return self._survival_cache[key]
 
     def choose_final(self, stage: str, task: TaskSettings) -> Module:

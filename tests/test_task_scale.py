@@ -160,3 +160,26 @@ def test_target_pose_follows_roles_and_axes_on_a_rig_named_otherwise():
     assert runner.target_pose(default_task("posing")) == expected
     np.testing.assert_allclose(runner.rest_hand_rel(default_task("posing")),
                                runner_for(default).rest_hand_rel(default_task("posing")), atol=1e-9)
+
+
+def test_on_a_large_rig_posing_scales_its_neat_settings_in_the_earlier_pins():
+    """A stage that evolves in the earlier layout's pins (Trainer.stage_config) counts input-output
+    pairs there too: its initial-connection fraction is what it was before the inputs added last
+    (the reference humanoid's earlier pairs / this rig's), while reaching counts every input."""
+    from blender_hierneat.sim.physics.layout import earlier_inputs
+    from blender_hierneat.sim.training.trainer import REFERENCE_DOFS, Trainer
+    from blender_hierneat.sim.training.settings import TrainSettings
+
+    large = rig_variants.large_as_user_rig()
+    settings = TrainSettings(modules=["posing", "standing", "reaching"], population=8)
+    t = Trainer(large, settings)
+    ref = make_layout([f"d{i}" for i in range(REFERENCE_DOFS)])
+    got = {}
+    for stage, n_ref, n_rig in (("posing", len(earlier_inputs(ref)), len(earlier_inputs(t.layout))),
+                                ("reaching", ref.n_inputs, t.layout.n_inputs)):
+        kind, fraction = settings.neat_settings(stage).initial_connection.split()
+        scaled = float(fraction) * n_ref * REFERENCE_DOFS / (n_rig * len(large.dofs))
+        got[stage] = t.neat_settings(stage).initial_connection
+        assert got[stage] == f"{kind} {min(1.0, scaled):.6g}", stage
+    assert got["posing"] != got["reaching"]     # the same 0.02, counted in other pins
+    assert t.neat_settings("standing").initial_connection == "unconnected"

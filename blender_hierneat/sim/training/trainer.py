@@ -53,7 +53,7 @@ def derive_seed(*parts) -> int:
     return int.from_bytes(h[:4], "little") & MAX_SEED
 
 
-def neat_for_rig(neat: NeatSettings, layout) -> NeatSettings:
+def neat_for_rig(neat: NeatSettings, layout, *, earlier: bool = False) -> NeatSettings:
     """The NEAT settings of a module scaled to the rig's layout, so that a rig with more joints gets
     as many random changes per genome as the default humanoid, not more:
 
@@ -66,12 +66,19 @@ def neat_for_rig(neat: NeatSettings, layout) -> NeatSettings:
 
     (The NEAT rates of TrainSettings are tuned for the default humanoid's layout.) A rig with its
     REFERENCE_DOFS DoFs gets ``neat`` itself (every factor exactly 1), so
-    its training is bit for bit what it was."""
+    its training is bit for bit what it was.
+
+    ``earlier``: for a stage that evolves in the earlier layout's pins (Trainer.stage_config), the
+    pairs are counted there too, so its settings are what they were before the inputs added last
+    (on a 54-DoF rig the three extra pins changed the fraction in its 6th digit and so the random
+    initial connections: a Rigify posing module that had met its target no longer did)."""
     dofs = layout.n_outputs
     ref = make_layout([f"d{i}" for i in range(REFERENCE_DOFS)])
     if dofs == REFERENCE_DOFS and layout.n_inputs == ref.n_inputs:
         return neat
-    pairs = ref.n_inputs * ref.n_outputs / float(layout.n_inputs * layout.n_outputs)
+    n_ref, n_rig = ((len(earlier_inputs(ref)), len(earlier_inputs(layout))) if earlier
+                    else (ref.n_inputs, layout.n_inputs))
+    pairs = n_ref * ref.n_outputs / float(n_rig * layout.n_outputs)
     per_gene = REFERENCE_DOFS / float(dofs)
     changes = {name: min(1.0, getattr(neat, name) * per_gene)
                for name in ("weight_mutate_rate", "weight_replace_rate", "enabled_mutate_rate")}
@@ -185,14 +192,18 @@ class Trainer:
         random initial connections and mutations of the others: posing and standing evolve bit
         for bit as before the hand-error sum existed. (Their genomes' keys mean the same in the
         full layout, where the added inputs come last.)"""
-        reads = task_inputs(self.layout, self.settings.stage_task(stage))
-        pins = self.layout.n_inputs if any(n in INPUTS_ADDED_LAST for n in reads) \
-            else len(earlier_inputs(self.layout))
+        pins = len(earlier_inputs(self.layout)) if self._in_earlier_pins(stage) else self.layout.n_inputs
         return make_neat_config(pins, self.layout.n_outputs, self.neat_settings(stage))
+
+    def _in_earlier_pins(self, stage: str) -> bool:
+        """Whether ``stage``'s task reads none of the inputs added last (see stage_config)."""
+        reads = task_inputs(self.layout, self.settings.stage_task(stage))
+        return not any(n in INPUTS_ADDED_LAST for n in reads)
 
     def neat_settings(self, stage: Optional[str] = None) -> NeatSettings:
         """The settings' NEAT settings of a stage, scaled to this rig (see neat_for_rig)."""
-        return neat_for_rig(self.settings.neat_settings(stage), self.layout)
+        return neat_for_rig(self.settings.neat_settings(stage), self.layout,
+                            earlier=stage is not None and self._in_earlier_pins(stage))
 
     # ------------------------------------------------------------ run
     def run(self) -> Controller:

@@ -20,7 +20,6 @@ where the feet end (docs/push_limits.json).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -33,12 +32,12 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from blender_hierneat.sim.bench.robustness import PD_ALONE, _network  # noqa: E402
+from blender_hierneat.sim.bench.study_files import load_raw, write_raw  # noqa: E402
 from blender_hierneat.sim.control.controller import Controller  # noqa: E402
 from blender_hierneat.sim.physics.episodes import EpisodeRunner  # noqa: E402
 from blender_hierneat.sim.physics.pd_check import polygon_reach, rest_support  # noqa: E402
 from blender_hierneat.sim.physics.tasks import PushSettings, make_schedule  # noqa: E402
 from blender_hierneat.sim.rig.files import default_controller  # noqa: E402
-from blender_hierneat.sim.util.jsonio import atomic_write_text  # noqa: E402
 
 POINTS = [(100, 0.2), (150, 0.1), (150, 0.2), (200, 0.2)]     # N, s
 SECTORS = ("forward", "to its left", "backward", "to its right")
@@ -146,8 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--from-json")
     a = ap.parse_args(argv)
     if a.from_json:
-        with open(a.from_json, encoding="utf-8") as fh:
-            raw = json.load(fh)
+        raw = load_raw(a.from_json)
     else:
         path = a.controller or default_controller()
         ctl = Controller.load(path)
@@ -158,9 +156,7 @@ def main(argv=None) -> int:
                "feet": feet(ctl)}
         raw["seconds"] = round(time.monotonic() - t0, 1)
         raw["loadavg"] = list(os.getloadavg())
-    raw["markdown"] = markdown(raw)
-    atomic_write_text(a.json, json.dumps(raw, indent=1) + "\n")
-    print("\n".join(raw["markdown"]))
+    write_raw(a.json, raw, markdown)
     return 0
 
 

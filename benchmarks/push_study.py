@@ -23,7 +23,6 @@ alone for reference. Variants:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -35,12 +34,12 @@ sys.path.insert(0, ROOT)
 import numpy as np  # noqa: E402
 
 from blender_hierneat.sim.bench.robustness import PD_ALONE, push_survival  # noqa: E402
+from blender_hierneat.sim.bench.study_files import load_raw, write_raw  # noqa: E402
 from blender_hierneat.sim.control.controller import Controller  # noqa: E402
 from blender_hierneat.sim.physics.tasks import PushSettings, default_task  # noqa: E402
 from blender_hierneat.sim.rig.files import default_controller  # noqa: E402
 from blender_hierneat.sim.training.events import EventLog  # noqa: E402
 from blender_hierneat.sim.training.trainer import Trainer, TrainSettings  # noqa: E402
-from blender_hierneat.sim.util.jsonio import atomic_write_text  # noqa: E402
 
 HARD = (150.0, 0.2)
 EVAL_SEED = 600000
@@ -155,8 +154,7 @@ def main(argv=None) -> int:
     ap.add_argument("--from-json")
     a = ap.parse_args(argv)
     if a.from_json:
-        with open(a.from_json, encoding="utf-8") as fh:
-            raw = json.load(fh)
+        raw = load_raw(a.from_json)
     else:
         os.makedirs(a.runs_dir, exist_ok=True)
         shipped = Controller.load(default_controller())
@@ -172,11 +170,8 @@ def main(argv=None) -> int:
                 raw["runs"].append(r)
                 print(f"{name} seed {seed}: 150 N x 0.2 s {100 * r['hard']:.0f} %, default {100 * r['default']:.0f} %,"
                       f" {r['wall_s']:.0f} s wall, {r['cpu_s']:.0f} s cpu", file=sys.stderr, flush=True)
-                raw["markdown"] = markdown(raw)
-                atomic_write_text(a.json, json.dumps(raw, indent=1) + "\n")
-    raw["markdown"] = markdown(raw)
-    atomic_write_text(a.json, json.dumps(raw, indent=1) + "\n")
-    print("\n".join(raw["markdown"]))
+                write_raw(a.json, raw, markdown, echo=False)     # after every run: a cut study keeps its runs
+    write_raw(a.json, raw, markdown)
     return 0
 
 

@@ -23,6 +23,7 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
+from blender_hierneat.sim.bench.study_files import load_raw  # noqa: E402
 from blender_hierneat.sim.control.controller import task_inputs  # noqa: E402
 from blender_hierneat.sim.neat.evolution import Evolution  # noqa: E402
 from blender_hierneat.sim.neat.genome import make_neat_config  # noqa: E402
@@ -63,8 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--from-json")
     a = ap.parse_args(argv)
     if a.from_json:
-        with open(a.from_json, encoding="utf-8") as fh:
-            raw = json.load(fh)
+        raw = load_raw(a.from_json)
     else:
         spec = RigSpec.load(find_rig())
         rows = []

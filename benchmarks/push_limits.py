@@ -31,7 +31,7 @@ sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 
-from blender_hierneat.sim.bench.robustness import PD_ALONE, _network  # noqa: E402
+from blender_hierneat.sim.bench.robustness import PD_ALONE, variant_network  # noqa: E402
 from blender_hierneat.sim.bench.study_files import load_raw, write_raw  # noqa: E402
 from blender_hierneat.sim.control.controller import Controller  # noqa: E402
 from blender_hierneat.sim.physics.episodes import EpisodeRunner  # noqa: E402
@@ -64,7 +64,7 @@ def single_pushes(ctl: Controller, trials: int, seed: int, workers: int) -> list
             where.append(sector(s.pushes[0].force))
     rows = []
     for variant in (None, ["posing"], PD_ALONE):
-        res = runner.run(_network(ctl, variant, len(scheds)), len(scheds), standing, scheds)
+        res = runner.run(variant_network(ctl, variant, len(scheds)), len(scheds), standing, scheds)
         ok = res.failure == 0
         name = PD_ALONE if variant == PD_ALONE else ("+".join(variant) if variant else "all modules")
         for k, (force, dur) in enumerate(POINTS):

@@ -34,7 +34,7 @@ from ..physics.tasks import PushSettings, ReachSettings, make_schedule
 PD_ALONE = "pd_alone"
 
 
-def _network(ctl: Controller, variant, copies: int):
+def variant_network(ctl: Controller, variant, copies: int):
     """``variant``: None (all modules), a list of module names, or PD_ALONE."""
     if variant == PD_ALONE:
         return ZeroNet(ctl.layout.n_outputs)
@@ -61,7 +61,7 @@ def push_survival(ctl: Controller, *, forces: Sequence[float], durations: Sequen
     n = len(schedules)
     rows = []
     for variant in variants:
-        res = runner.run(_network(ctl, variant, n), n, standing, schedules)
+        res = runner.run(variant_network(ctl, variant, n), n, standing, schedules)
         ok = (res.failure == 0).reshape(len(points), trials)
         alive_s = (res.survived / hz).reshape(len(points), trials)
         name = PD_ALONE if variant == PD_ALONE else ("+".join(variant) if variant else "all modules")
@@ -91,7 +91,7 @@ def reach_map(ctl: Controller, *, distances: Sequence[float], azimuths: Sequence
         fixed = replace(trained, distance_min=d, distance_max=d, azimuth_deg=(az, az), elevation_deg=(el, el))
         schedules.append(make_schedule(replace(reaching, reach=fixed, pushes=None), hz, 0, seconds=seconds))
     n = len(schedules)
-    res = runner.run(_network(ctl, enabled, n), n, replace(reaching, pushes=None), schedules)
+    res = runner.run(variant_network(ctl, enabled, n), n, replace(reaching, pushes=None), schedules)
 
     def inside(v, lo, hi):
         return lo - 1e-9 <= v <= hi + 1e-9

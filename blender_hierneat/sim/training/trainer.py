@@ -384,7 +384,7 @@ class Trainer:
         return best, check
 
     def _pd_only_survival(self, task: TaskSettings, seeds: Sequence[int]) -> float:
-        return self._survival_once("pd", ZeroNet(self.layout.n_outputs), task, seeds)
+        return self._survival_once("pd", lambda: ZeroNet(self.layout.n_outputs), task, seeds)
 
     def _below_only_survival(self, task: TaskSettings, seeds: Sequence[int]) -> float:
         """Survival of the frozen modules alone (the module under training adding nothing)."""
@@ -392,13 +392,12 @@ class Trainer:
         return self._survival_once(("below",) + names, lambda: build_network(self.layout, self.frozen,
                                                                            copies=len(seeds)), task, seeds)
 
-    def _survival_once(self, what, net, task: TaskSettings, seeds: Sequence[int]) -> float:
-        """standing_survival of ``net`` (or of ``net()``) on ``seeds``, measured once: every check
-        of a stage uses the same episodes, and what is measured here does not change within it."""
+    def _survival_once(self, what, make_net, task: TaskSettings, seeds: Sequence[int]) -> float:
+        """standing_survival of ``make_net()`` on ``seeds``, measured once: every check of a stage
+        uses the same episodes, and what is measured here does not change within it."""
         key = (what, json.dumps(task.to_dict(), sort_keys=True, default=str), tuple(seeds))
         if key not in self._survival_cache:
-            net = net() if callable(net) else net
-            self._survival_cache[key] = standing_figures(self.runner, net, task, seeds,
+            self._survival_cache[key] = standing_figures(self.runner, make_net(), task, seeds,
                                                          pd_baseline=False)["standing_survival"]
         return self._survival_cache[key]
 

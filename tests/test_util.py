@@ -5,7 +5,7 @@ import pytest
 
 from blender_hierneat.sim.control.trajectory import TrajectoryError
 from blender_hierneat.sim.neat.genome import ControllerError
-from blender_hierneat.sim.rig.spec import RigError
+from blender_hierneat.sim.rig.spec import RigError, RigSpec
 from blender_hierneat.sim.util.geometry import (forward_kinematics, from_heading, heading, quat_mul, quat_mul_rows,
                                                  quat_to_mat, rotate, rotate_inverse, to_heading)
 from blender_hierneat.sim.util.jsonio import (HierneatError, atomic_write_text, finite, is_int, load_json_file,
@@ -65,3 +65,27 @@ def test_forward_kinematics_of_a_chain():
     xpos, xquat = forward_kinematics(bodies, pose=[(1.0, 0.0, 0.0, 0.0), turn], root_offset=(1.0, 0.0, 0.0))
     assert np.allclose(xpos, [[1, 0, 1], [0, 0, 1]])
     assert np.allclose(quat_to_mat(xquat[1]) @ [1.0, 0, 0], [-1, 0, 0])   # two quarter turns
+
+
+def test_plain_writes_what_asdict_writes_without_sharing_what_can_change():
+    import dataclasses
+    import json
+
+    from blender_hierneat.sim.rig.spec import Mesh
+    from blender_hierneat.sim.training.settings import TrainSettings
+    from blender_hierneat.sim.util.jsonio import plain
+    from conftest import DEFAULT_RIG
+
+    spec = RigSpec.load(DEFAULT_RIG)
+    spec.bodies[0].mesh = Mesh(vertices=[(0.0, 1.0, 2.0), (1.5, -2.0, 0.25)], faces=[(0, 1, 1)])
+    for obj in (spec, TrainSettings()):
+        assert json.dumps(plain(obj), sort_keys=True) == json.dumps(dataclasses.asdict(obj), sort_keys=True)
+    d = plain(spec)
+    d["bodies"][1]["dofs"].clear()
+    d["bodies"][0]["mesh"]["vertices"].append((9.0, 9.0, 9.0))
+    assert spec.bodies[1].dofs and len(spec.bodies[0].mesh.vertices) == 2     # lists were copied
+    nested = {"a": [(1, (2.0, [3])), {"b": [4]}]}
+    out = plain(nested)
+    out["a"][0][1][1].append(5)
+    out["a"][1]["b"].append(6)
+    assert nested == {"a": [(1, (2.0, [3])), {"b": [4]}]}                      # a tuple holding a list too

@@ -85,8 +85,9 @@ def _skins(obj: bpy.types.Object, arm_obj: bpy.types.Object) -> bool:
                for m in obj.modifiers)
 
 
-def _evaluated_mesh(obj: bpy.types.Object, depsgraph) -> tuple[np.ndarray, np.ndarray, list, object]:
-    """World vertices (N, 3), triangles (M, 3), per-vertex groups [(index, weight)...] of the evaluated mesh."""
+def _evaluated_mesh(obj: bpy.types.Object, depsgraph) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """World vertices (N, 3), triangles (M, 3) and weights (K, 3: vertex, group index, weight; a
+    vertex's groups in Blender's order) of the evaluated mesh, and its vertex group names."""
     ob_eval = obj.evaluated_get(depsgraph)
     me = ob_eval.to_mesh(preserve_all_data_layers=True, depsgraph=depsgraph)
     try:
@@ -98,11 +99,13 @@ def _evaluated_mesh(obj: bpy.types.Object, depsgraph) -> tuple[np.ndarray, np.nd
         me.calc_loop_triangles()
         tris = np.empty(len(me.loop_triangles) * 3, dtype=np.int64)
         me.loop_triangles.foreach_get("vertices", tris)
-        groups = [[(g.group, g.weight) for g in v.groups] for v in me.vertices]
+        # no bulk read of vertex groups exists in bpy: one comprehension is the cheapest walk
+        weights = np.array([(i, g.group, g.weight) for i, v in enumerate(me.vertices) for g in v.groups],
+                           dtype=np.float64).reshape(-1, 3)
         group_names = [g.name for g in ob_eval.vertex_groups]
     finally:
         ob_eval.to_mesh_clear()
-    return world, tris.reshape(-1, 3), groups, group_names
+    return world, tris.reshape(-1, 3), weights, group_names
 
 
 def armature_data(context: bpy.types.Context, arm_obj: bpy.types.Object,
@@ -187,16 +190,11 @@ def _mesh_part(obj: bpy.types.Object, arm_obj: bpy.types.Object, depsgraph, inde
             warnings.append(f"mesh {obj.name!r} is a child of the armature but neither parented to "
                             f"a bone nor skinned (Armature modifier); ignored")
         return None
-    world, tris, vgroups, group_names = _evaluated_mesh(obj, depsgraph)
+    world, tris, weights, group_names = _evaluated_mesh(obj, depsgraph)
     owner = np.full(len(world), -1, dtype=np.int64)
     if skinned:
         bone_of_group = [index[g] if g in index and g in eligible else -1 for g in group_names]
-        for i, gs in enumerate(vgroups):
-            best, best_w = -1, WEIGHT_EPSILON
-            for gi, w in gs:
-                if 0 <= gi < len(bone_of_group) and bone_of_group[gi] >= 0 and w > best_w:
-                    best, best_w = bone_of_group[gi], w
-            owner[i] = best
+        owner = _owners(len(world), weights, np.array(bone_of_group, dtype=np.int64))
         declared = tuple(g for g in group_names if g in index)
         if bone_parented:
             owner[owner < 0] = index[obj.parent_bone]
@@ -205,6 +203,24 @@ def _mesh_part(obj: bpy.types.Object, arm_obj: bpy.types.Object, depsgraph, inde
         owner[:] = index[obj.parent_bone]
         declared = (obj.parent_bone,)
     return MeshPart(name=obj.name, vertices=world, triangles=tris, owner=owner, groups=declared)
+
+
+def _owners(n: int, weights: np.ndarray, bone_of_group: np.ndarray) -> np.ndarray:
+    """Each of ``n`` vertices' bone: that of its largest weight (above WEIGHT_EPSILON) among groups
+    naming an eligible bone (``bone_of_group`` >= 0), the first such group on a tie; -1 none."""
+    owner = np.full(n, -1, dtype=np.int64)
+    if not len(weights) or not len(bone_of_group):
+        return owner
+    vert, group, w = weights[:, 0].astype(np.int64), weights[:, 1].astype(np.int64), weights[:, 2]
+    known = (group >= 0) & (group < len(bone_of_group))
+    bone = np.full(len(w), -1, dtype=np.int64)
+    bone[known] = bone_of_group[group[known]]
+    keep = (bone >= 0) & (w > WEIGHT_EPSILON)
+    vert, bone, w, order = vert[keep], bone[keep], w[keep], np.arange(len(keep))[keep]
+    ranked = np.lexsort((order, -w, vert))            # per vertex: largest weight first, then Blender's order
+    first = ranked[np.r_[True, vert[ranked][1:] != vert[ranked][:-1]]] if len(ranked) else ranked
+    owner[vert[first]] = bone[first]
+    return owner
 
 
 def extract_rigspec(context: bpy.types.Context, arm_obj: Optional[bpy.types.Object] = None,

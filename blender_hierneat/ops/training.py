@@ -396,7 +396,7 @@ class HIERNEAT_OT_train(bpy.types.Operator):
                 self.report({"WARNING"}, w)
             base = os.path.abspath(bpy.path.abspath(self.folder)) if self.folder else _job_base_folder()
             folder = jobs.new_job_folder(base)
-            spec.save(os.path.join(folder, "rig.json"))
+            spec.save(os.path.join(folder, "rig.json"), indent=None, durable=False)   # main thread: the fast form
             job = jobs.start_job(folder, request, self.interpreter or interpreter)
         except USER_ERRORS as exc:
             self.report({"ERROR"}, str(exc))

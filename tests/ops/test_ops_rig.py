@@ -279,3 +279,28 @@ def test_masses_setting_reaches_the_export(tmp_path):
     volume = _export_json(tmp_path, "volume.json")
     assert "collider volume" in volume.notes and "Winter" not in volume.notes
     assert abs(human.body("thigh.L").mass - volume.body("thigh.L").mass) > 0.1
+
+
+def test_each_vertex_goes_to_its_largest_eligible_weight_first_group_on_a_tie():
+    """rig_extract._owners (numpy) against the per-vertex loop it replaced."""
+    from blender_hierneat.ops.rig_extract import WEIGHT_EPSILON, _owners
+
+    def reference(n, weights, bone_of_group):
+        owner = [-1] * n
+        for v in range(n):
+            best, best_w = -1, WEIGHT_EPSILON
+            for vi, gi, w in weights:
+                if int(vi) == v and 0 <= int(gi) < len(bone_of_group) and bone_of_group[int(gi)] >= 0 and w > best_w:
+                    best, best_w = bone_of_group[int(gi)], w
+            owner[v] = best
+        return owner
+
+    rng = np.random.default_rng(3)
+    bone_of_group = np.array([0, -1, 2, 1, 3, -1, 4], dtype=np.int64)    # groups 1 and 5 name no eligible bone
+    rows = []
+    for v in range(300):
+        for g in rng.choice(9, size=rng.integers(0, 5), replace=False):  # groups 7, 8: past the names' list
+            rows.append((v, g, rng.choice([0.0, 1e-7, 0.25, 0.5, 0.5, 1.0])))   # ties, weights under epsilon
+    weights = np.array(rows, dtype=np.float64)
+    assert _owners(300, weights, bone_of_group).tolist() == reference(300, rows, bone_of_group)
+    assert _owners(4, np.zeros((0, 3)), bone_of_group).tolist() == [-1] * 4

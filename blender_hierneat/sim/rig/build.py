@@ -310,8 +310,8 @@ def build_rigspec(bones: Sequence[BoneInput], roles: Roles, *, name: str,
                     np.array([[-r, 0, -r], [r, bone.length, r]]), "capsule")
         mesh = None
         if bone.faces is not None and len(local):
-            mesh = Mesh(vertices=[tuple(round(float(c), 6) for c in v) for v in local],
-                        faces=[tuple(int(i) for i in f) for f in np.asarray(bone.faces).reshape(-1, 3)])
+            mesh = Mesh(vertices=[(round(x, 6), round(y, 6), round(z, 6)) for x, y, z in np.asarray(local).tolist()],
+                        faces=[tuple(f) for f in np.asarray(bone.faces, dtype=np.int64).reshape(-1, 3).tolist()])
         dofs = []
         for d in bone.dofs:
             if d.kp is None and gains == "load":

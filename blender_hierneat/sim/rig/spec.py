@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
 
-from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, check_format, finite, rounded
+from ..util.jsonio import HierneatError, JsonFile, atomic_write_text, check_format, finite, plain, rounded
 
 RIG_FORMAT = "hierneat-rig/1"
 MAX_RIG_BYTES = 64 * 1024 * 1024
@@ -86,6 +86,7 @@ class Collider:
 class Mesh:
     """A visual mesh in the body frame: vertices (metres) and triangles."""
 
+    _JSON_ROWS = ("vertices", "faces")   # rows of numbers (_parse_mesh checks them): jsonio.plain copies them as such
     vertices: list[tuple[float, float, float]]
     faces: list[tuple[int, int, int]]
 
@@ -169,7 +170,7 @@ class RigSpec(JsonFile):
 
     # ------------------------------------------------------------------- JSON
     def to_dict(self) -> dict:
-        d = asdict(self)
+        d = plain(self)
         if not d["merged_bones"]:
             del d["merged_bones"]          # rigs that were not read from an armature keep their old form
         for b in d["bodies"]:
@@ -182,11 +183,14 @@ class RigSpec(JsonFile):
         d = self.to_dict()
         return json.dumps(d if digits is None else rounded(d, digits), indent=indent, allow_nan=False)
 
-    def save(self, path: str, digits: Optional[int] = None) -> None:
+    def save(self, path: str, digits: Optional[int] = None, indent: Optional[int] = 1, durable: bool = True) -> None:
         """Write atomically (temp file + rename). ``digits`` rounds every number to that many
         decimals: a committed rig file (``RIG_FILE_DIGITS``) must come out the same on every CPU,
-        and the last bits of a float computed with numpy depend on the CPU's SIMD path."""
-        atomic_write_text(path, self.to_json(indent=1, digits=digits) + "\n")
+        and the last bits of a float computed with numpy depend on the CPU's SIMD path.
+        ``indent=None`` writes one line, twice as fast (json's C encoder), and ``durable=False``
+        skips the fsync (see atomic_write_text): for a training job's copy of the rig, written on
+        Blender's main thread."""
+        atomic_write_text(path, self.to_json(indent=indent, digits=digits) + "\n", durable=durable)
 
     def content_hash(self) -> str:
         """SHA-256 of the canonical JSON."""

@@ -78,9 +78,9 @@ class TrainRequest:
         return self.train_settings().stages()
 
     def to_dict(self) -> dict:
-        from dataclasses import asdict
+        from ..util.jsonio import plain
 
-        return asdict(self)
+        return plain(self)
 
     @classmethod
     def from_dict(cls, d) -> "TrainRequest":
@@ -299,7 +299,8 @@ def start_job(folder: str, request: TrainRequest, interpreter: str,
 
         from ..util.jsonio import atomic_write_text
 
-        atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": request.to_dict()}, indent=1))
+        atomic_write_text(request_path, json.dumps({"format": JOB_FORMAT, "request": request.to_dict()}, indent=1),
+                          durable=False)                    # Blender's main thread; made again by a new job
     proc = _spawn(cmd, folder, log_path, paths)
     job = Job(folder=folder, rig_path=os.path.join(folder, "rig.json"),
               controller_path=os.path.join(folder, "controller.json"),

@@ -19,13 +19,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import typing
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Optional
 
 from ..control.playback import DEFAULT_TARGETS
 from ..neat.genome import NeatSettings
 from ..physics.tasks import OBJECTIVES, TASKS, PushSettings, ReachSettings, TaskSettings, default_task
-from ..util.jsonio import HierneatError, finite, is_int
+from ..util.jsonio import HierneatError, finite, is_int, plain
 
 MAX_SEED = 2 ** 31 - 1
 MIN_POPULATION = 4
@@ -184,7 +184,7 @@ class TrainSettings:
         return dataclasses.replace(task, inputs=None) if self.is_baseline_stage(stage) else task
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        return plain(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainSettings":
@@ -349,7 +349,7 @@ def _record_name(cls) -> str:
 
 def _defaults(cls) -> dict:
     try:
-        return asdict(cls())
+        return plain(cls())
     except TypeError:          # required fields (none of ours but TaskSettings.name/seconds)
         return {}
 

@@ -13,6 +13,8 @@ kind or all of them.
 from __future__ import annotations
 
 import contextlib
+import copy
+import dataclasses
 import json
 import math
 import os
@@ -116,13 +118,17 @@ def atomic_path(path: str, suffix: str = ".tmp") -> Iterator[str]:
             os.unlink(tmp)
 
 
-def atomic_write_text(path: str, text: str) -> None:
-    """Write text to path via a temporary file in the same folder and a rename."""
+def atomic_write_text(path: str, text: str, durable: bool = True) -> None:
+    """Write text to path via a temporary file in the same folder and a rename. ``durable``
+    flushes it to the disk first (fsync: the file survives a power cut, not only a crash of this
+    process); without, a file that can be made again (a new training job's inputs, written on
+    Blender's main thread, where one fsync on a busy disk took 50 ms) is still whole or absent."""
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                fh.flush()
+                os.fsync(fh.fileno())
 
 
 def check_format(data: Any, fmt: str, what: str, error: type = HierneatError) -> dict:
@@ -166,6 +172,31 @@ class JsonFile:
         """Re-check an instance built in code; returns it."""
         self._parse(self.to_dict())
         return self
+
+
+_SCALARS = (int, float, str, bool, type(None))
+
+
+def plain(obj: Any) -> Any:
+    """``dataclasses.asdict`` for the data written to JSON, without its per-value deep copies: a
+    dataclass becomes a dict of its fields, lists and dicts are copied, a tuple of scalars (a
+    vertex, a range) is kept as it is (immutable), and a dataclass's ``_JSON_ROWS`` fields (lists
+    of rows of numbers, e.g. a mesh's vertices) are copied row by row unexamined. On a rig with a
+    100 000-vertex mesh that is 0.1 s of Blender's main thread instead of 6 s."""
+    t = type(obj)
+    if t in _SCALARS:
+        return obj
+    if dataclasses.is_dataclass(t):
+        rows = getattr(t, "_JSON_ROWS", ())        # fields that hold lists of rows of numbers (a mesh)
+        return {f.name: [tuple(r) for r in getattr(obj, f.name)] if f.name in rows
+                else plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if t is tuple:
+        return obj if all(type(v) in _SCALARS for v in obj) else tuple(plain(v) for v in obj)
+    if t is list:
+        return [plain(v) for v in obj]
+    if t is dict:
+        return {plain(k): plain(v) for k, v in obj.items()}
+    return copy.deepcopy(obj)
 
 
 def rounded(obj: Any, digits: int) -> Any:

@@ -33,17 +33,69 @@ def untimed(fn, *args, **kw):
         _last[0] = time.monotonic()
 
 
-def timed(name, fn):
-    """``fn`` wrapped to record its slowest call (seconds) under ``name``."""
+def timed(name, fn, into="slowest"):
+    """``fn`` wrapped to record its slowest call (seconds) under ``name`` in ``R[into]``."""
+    R.setdefault(into, {})
+
     def wrapper(*args, **kw):
         t = time.monotonic()
         try:
             return fn(*args, **kw)
         finally:
             d = time.monotonic() - t
-            if d > R["slowest"].get(name, 0.0):
-                R["slowest"][name] = round(d, 4)
+            if d > R[into].get(name, 0.0):
+                R[into][name] = round(d, 4)
     return wrapper
+
+
+class GcPauses:
+    """Seconds spent in Python's garbage collector while the block runs (a diagnostic)."""
+
+    def __enter__(self):
+        import gc
+
+        self.total, self._t = 0.0, None
+        gc.callbacks.append(self._cb)
+        return self
+
+    def _cb(self, when, _info):
+        if when == "start":
+            self._t = time.perf_counter()
+        elif self._t is not None:
+            self.total += time.perf_counter() - self._t
+
+    def __exit__(self, *exc):
+        import gc
+
+        gc.callbacks.remove(self._cb)
+
+
+def start_training(**kw) -> list:
+    """Click Start Training (``hierneat.train`` with ``kw``); its seconds to return, the load average
+    and the garbage collector's share are appended to R["starts"]."""
+    load = os.getloadavg()[0]
+    t = time.monotonic()
+    with override(), GcPauses() as gcp:
+        out = sorted(bpy.ops.hierneat.train(**kw))
+    R.setdefault("starts", []).append({"seconds": round(time.monotonic() - t, 3), "load": load,
+                                       "gc": round(gcp.total, 4)})
+    return out
+
+
+def cpu_probe() -> float:
+    """Seconds for a fixed pure-Python workload of the kind Start Training does on the main thread
+    (dicts, lists, floats, JSON), best of 5: how fast this machine runs Python right now."""
+    import copy
+
+    data = [{"name": f"b{i}", "pos": [i * 0.1, i * 0.2, i * 0.3],
+             "dofs": [{"k": j, "range": [-1.0 - j, 1.0 + j]} for j in range(3)]} for i in range(2000)]
+    best = float("inf")
+    for _ in range(5):
+        t = time.perf_counter()
+        json.loads(json.dumps(data))
+        copy.deepcopy(data)
+        best = min(best, time.perf_counter() - t)
+    return round(best, 4)
 
 
 def gap_meter():
@@ -186,6 +238,15 @@ def script():
     training_mod._tick = timed("training timer", training_mod._tick)      # registered when a job starts
     baking_mod._tick = timed("bake timer", baking_mod._tick)
     deps.report = timed("report", deps.report)
+    # where Start Training's main-thread time goes (recorded apart: these are parts of one call)
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.training import jobs as jobs_mod
+
+    training_mod.extract_rigspec = timed("extract_rigspec", training_mod.extract_rigspec, "train_parts")
+    RigSpec.save = timed("RigSpec.save", RigSpec.save, "train_parts")
+    jobs_mod.check_interpreter = timed("check_interpreter", jobs_mod.check_interpreter, "train_parts")
+    jobs_mod._spawn = timed("spawn worker", jobs_mod._spawn, "train_parts")
+    jobs_mod.start_job = timed("start_job", jobs_mod.start_job, "train_parts")
     for _ in range(5):
         yield
 
@@ -226,11 +287,8 @@ def script():
     tr.population, tr.generations = 12, 2
     tr.preview = True                              # Live Preview: a ghost plays each generation's best
     phase("train")
-    R["load_at_train"] = os.getloadavg()[0]
-    t = time.monotonic()
-    with override():
-        R["train"] = sorted(bpy.ops.hierneat.train(settings_path=SETTINGS, workers=1))
-    R["train_returned_s"] = round(time.monotonic() - t, 3)
+    R["cpu_probe_s"] = untimed(cpu_probe)
+    R["train"] = start_training(settings_path=SETTINGS, workers=1)
     from blender_hierneat.ops import training
 
     job = training.active_job()
@@ -264,8 +322,7 @@ def script():
     phase("cancel")
     tr.train_standing = False
     tr.generations = 200
-    with override():
-        bpy.ops.hierneat.train(settings_path=SETTINGS, workers=1)
+    start_training(settings_path=SETTINGS, workers=1)
     job = training.active_job()
     R["pids"].append(job.pid)
     yield from wait(lambda: job_state().generation >= 1, 120, "a first generation")
@@ -289,8 +346,7 @@ def script():
     R["cancel_state"] = job_state().state
     phase("resume")
     folder = job.folder
-    with override():
-        R["resume"] = sorted(bpy.ops.hierneat.train(resume=folder))
+    R["resume"] = start_training(resume=folder)
     job = training.active_job()
     R["pids"].append(job.pid)
     yield from wait(lambda: job_state().generation >= 2, 120, "a generation after the resume")
@@ -305,8 +361,7 @@ def script():
         fh.write('#!/bin/sh\ncase "$*" in *version_info*) echo 3.11; exit 0;; esac\n'
                  'echo "ImportError: libmujoco.so: cannot open shared object file" >&2\nexit 3\n')
     os.chmod(fake, 0o755)
-    with override():
-        bpy.ops.hierneat.train(settings_path=SETTINGS, workers=1, interpreter=fake)
+    start_training(settings_path=SETTINGS, workers=1, interpreter=fake)
     R["pids"].append(training.active_job().pid)
     yield from wait(lambda: job_state().state != "RUNNING", 120, "the failing job")
     R["fail_state"], R["fail_message"] = job_state().state, job_state().message

@@ -16,6 +16,7 @@ Screenshots land in artefacts/window/ (look at them). Skipped only without blend
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -144,10 +145,33 @@ def test_each_main_thread_call_of_the_addon_is_at_most_a_tenth_of_a_second_or_a_
     assert max(slow.values()) <= allowed, (slow, allowed)
 
 
+# driver.cpu_probe() inside Debian's Blender 3.4.1 on the development machine (2 cores, load 0.2-1.3):
+# best-of-5 figures of 0.09-0.14 s over six runs; a machine whose probe is slower is that much slower
+CPU_PROBE_REFERENCE_S = 0.12
+
+
+def machine_factor(session, load: float) -> float:
+    """How many times slower than the development machine idle: Python speed measured in the same
+    session (driver.cpu_probe against CPU_PROBE_REFERENCE_S, at least 1) times the run queue."""
+    return max(1.0, session["cpu_probe_s"] / CPU_PROBE_REFERENCE_S) * load_factor(load)
+
+
 def test_start_training_and_bake_return_at_once(session):
-    """A quarter of a second on an idle machine, scaled by the run queue on a busy one."""
-    assert session["train_returned_s"] <= 0.25 * load_factor(session["load_at_train"]), session["load_at_train"]
-    assert session["bake_returned_s"] <= 0.25 * load_factor(session["load_at_bake"]), session["load_at_bake"]
+    """Start Training (four clicks: start, start, resume, start with another interpreter) and Bake do
+    their main-thread part and return: a quarter of a second on the development machine idle (the
+    median click), scaled by this machine's speed and run queue; no click as long as a second so
+    scaled (a click that waited for the worker would take the worker's start-up, several seconds)."""
+    starts = session["starts"]
+    secs = [s["seconds"] for s in starts]
+    factor = machine_factor(session, statistics.median(s["load"] for s in starts))
+    print(f"\nStart Training returned in {secs} s (median {statistics.median(secs):.3f}; machine factor "
+          f"{factor:.2f}, probe {session['cpu_probe_s']} s); slowest parts {session['train_parts']}; "
+          f"Bake {session['bake_returned_s']} s")
+    assert len(secs) == 4, starts
+    assert statistics.median(secs) <= 0.25 * factor, (secs, factor)
+    assert max(secs) <= 1.0 * factor, (secs, factor)
+    bake_allowed = 0.25 * machine_factor(session, session["load_at_bake"])
+    assert session["bake_returned_s"] <= bake_allowed, (session["bake_returned_s"], bake_allowed)
 
 
 def test_cancel_ends_the_worker_within_2_s_and_cancelling_shows_until_then(session):

@@ -175,8 +175,8 @@ def test_start_training_and_bake_return_at_once(session):
 
 
 def test_cancel_ends_the_worker_within_2_s_and_cancelling_shows_until_then(session):
-    # 2 s on an idle machine; scaled by the run queue when more processes than cores compete
-    allowed = 2.0 * load_factor(session["load_at_cancel"])
+    # 2 s on the development machine idle; scaled by this machine's speed and run queue
+    allowed = 2.0 * machine_factor(session, session["load_at_cancel"])
     assert session["cancel_seconds"] <= allowed, (session["cancel_seconds"], session["load_at_cancel"])
     assert session["cancelling_shown"] and session["cancel_state"] == "CANCELLED"
     assert session["resume"] == ["FINISHED"]

@@ -9,7 +9,8 @@ levels under its Armature modifier (4x the vertices a level, weights interpolate
 level, median of ``--repeats``: vertices, ``armature_data`` (the bpy reads: rest pose, evaluated
 mesh, vertex weights), ``extract_rigspec`` (all of the main thread's part: the reads, then
 colliders, masses, gains and validation), and writing the job's rig.json (``RigSpec.save``
-with ``indent=None``, as Start Training does). With the load average; needs bpy.
+as Start Training calls it). With the load average; needs bpy. For a before/after figure, run it
+with PYTHONPATH set to a worktree of the older commit, in the same session.
 """
 
 from __future__ import annotations
@@ -72,7 +73,10 @@ def main(argv=None) -> int:
                 spec, _ = extract_rigspec(ctx, arm, options)
                 extract.append(time.perf_counter() - t)
                 t = time.perf_counter()
-                spec.save(os.path.join(tmp, "rig.json"), indent=None)
+                try:
+                    spec.save(os.path.join(tmp, "rig.json"), indent=None, durable=False)
+                except TypeError:                    # before afba2b4 (for a before/after run)
+                    spec.save(os.path.join(tmp, "rig.json"))
                 save.append(time.perf_counter() - t)
             rows.append({"subdivision": level, "vertices": verts, "bodies": len(spec.bodies),
                          "armature_data_s": round(statistics.median(read), 3),

@@ -119,10 +119,11 @@ def atomic_path(path: str, suffix: str = ".tmp") -> Iterator[str]:
 
 
 def atomic_write_text(path: str, text: str, durable: bool = True) -> None:
-    """Write text to path via a temporary file in the same folder and a rename. ``durable``
-    flushes it to the disk first (fsync: the file survives a power cut, not only a crash of this
-    process); without, a file that can be made again (a new training job's inputs, written on
-    Blender's main thread, where one fsync on a busy disk took 50 ms) is still whole or absent."""
+    """Write text to path via a temporary file in the same folder and a rename: a crash of this
+    process leaves the whole new file or the old one. ``durable`` also flushes it to the disk
+    before the rename (fsync), so that a power cut cannot leave it empty either; a file that is
+    made again anyway can skip that (a new training job's inputs, written on Blender's main
+    thread, where one fsync on a busy disk took 50 ms)."""
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(text)

@@ -146,7 +146,8 @@ def test_each_main_thread_call_of_the_addon_is_at_most_a_tenth_of_a_second_or_a_
 
 
 # driver.cpu_probe() inside Debian's Blender 3.4.1 on the development machine (2 cores, load 0.2-1.3):
-# best-of-5 figures of 0.09-0.14 s over six runs; a machine whose probe is slower is that much slower
+# 15 best-of-5 figures from three runs, 0.09-0.14 s (0.08-0.14 s in four window sessions at load 1.2-3.6);
+# a machine whose probe is slower is that much slower
 CPU_PROBE_REFERENCE_S = 0.12
 
 

@@ -209,8 +209,6 @@ def _owners(n: int, weights: np.ndarray, bone_of_group: np.ndarray) -> np.ndarra
     """Each of ``n`` vertices' bone: that of its largest weight (above WEIGHT_EPSILON) among groups
     naming an eligible bone (``bone_of_group`` >= 0), the first such group on a tie; -1 none."""
     owner = np.full(n, -1, dtype=np.int64)
-    if not len(weights) or not len(bone_of_group):
-        return owner
     vert, group, w = weights[:, 0].astype(np.int64), weights[:, 1].astype(np.int64), weights[:, 2]
     known = (group >= 0) & (group < len(bone_of_group))
     bone = np.full(len(w), -1, dtype=np.int64)

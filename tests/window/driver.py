@@ -48,37 +48,14 @@ def timed(name, fn, into="slowest"):
     return wrapper
 
 
-class GcPauses:
-    """Seconds spent in Python's garbage collector while the block runs (a diagnostic)."""
-
-    def __enter__(self):
-        import gc
-
-        self.total, self._t = 0.0, None
-        gc.callbacks.append(self._cb)
-        return self
-
-    def _cb(self, when, _info):
-        if when == "start":
-            self._t = time.perf_counter()
-        elif self._t is not None:
-            self.total += time.perf_counter() - self._t
-
-    def __exit__(self, *exc):
-        import gc
-
-        gc.callbacks.remove(self._cb)
-
-
 def start_training(**kw) -> list:
-    """Click Start Training (``hierneat.train`` with ``kw``); its seconds to return, the load average
-    and the garbage collector's share are appended to R["starts"]."""
+    """Click Start Training (``hierneat.train`` with ``kw``); its seconds to return and the load
+    average are appended to R["starts"]."""
     load = os.getloadavg()[0]
     t = time.monotonic()
-    with override(), GcPauses() as gcp:
+    with override():
         out = sorted(bpy.ops.hierneat.train(**kw))
-    R.setdefault("starts", []).append({"seconds": round(time.monotonic() - t, 3), "load": load,
-                                       "gc": round(gcp.total, 4)})
+    R.setdefault("starts", []).append({"seconds": round(time.monotonic() - t, 3), "load": load})
     return out
 
 

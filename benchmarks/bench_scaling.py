@@ -46,6 +46,7 @@ from blender_hierneat.sim.training.ray_backend import network_form  # noqa: E402
 from blender_hierneat.sim.rig.spec import RigSpec  # noqa: E402
 from blender_hierneat.sim.physics.tasks import default_task, make_schedule  # noqa: E402
 from blender_hierneat.sim.training.trainer import Trainer, TrainSettings, local_fitness  # noqa: E402
+from blender_hierneat.sim.util.jsonio import atomic_write_text  # noqa: E402
 
 RIGS = {"humanoid16": os.path.join(ROOT, "blender_hierneat", "rigs", "humanoid16.json"),
         "humanoid_large": os.path.join(ROOT, "blender_hierneat", "rigs", "humanoid_large.json")}
@@ -343,6 +344,9 @@ def report(m: dict) -> str:
                 "core during the first): " + ", ".join(f"{x['rig']} at {x['n']} ({x['when']})"
                                                       for x in m["remeasured"]) + ".")
              + "\n")
+    if os.path.exists(os.path.join(ROOT, "docs", "scaling_serial.md")):
+        L.append("Later re-measurements of the serial part alone (`--serial-only`), with what changed in the code "
+                 "each time: [scaling_serial.md](scaling_serial.md).\n")
     L.append("## What a generation is here\n")
     L.append(f"The standing task (random pushes at the pelvis) with the posing module frozen underneath, "
              f"**one {sec:g} s episode per genome** (short, so that populations of 1000 fit this machine; "
@@ -546,11 +550,9 @@ def main(argv=None) -> int:
                 base["rigs"][rig]["rows"] = [rows[n] for n in sorted(rows)]
             m = base
         if a.json:
-            with open(a.json, "w") as fh:
-                json.dump(m, fh, indent=1)
+            atomic_write_text(a.json, json.dumps(m, indent=1))
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    with open(a.out, "w", encoding="utf-8") as fh:
-        fh.write(report(m))
+    atomic_write_text(a.out, report(m))
     print(f"wrote {a.out}")
     return 0
 

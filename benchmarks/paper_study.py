@@ -7,8 +7,8 @@
 Per seed, in turn (so that the machine's load hits both alike): the hierarchy
 (posing -> standing -> reaching, the given budget), then the baseline (one
 network evolved from scratch on the final, reaching objectives) for at least
-the hierarchy's generations, its wall time and its CPU time, and at most 3x its
-generations. ``--full`` is the default training budget (population 100,
+the generations, wall time and CPU time the hierarchy used, and at most 3x the
+hierarchy's generation caps. ``--full`` is the default training budget (population 100,
 30/50/80 generations). ``--arm`` adds a hierarchical arm whose settings are
 the study's plus the overrides in a JSON file (e.g. NEAT compatibility
 settings), run on the same seeds.
@@ -57,7 +57,7 @@ from blender_hierneat.sim.training.trainer import Cancelled, Trainer, TrainSetti
 DOCS = os.path.join(ROOT, "docs")
 HELD_OUT = 700000                  # first held-out episode seed
 TARGETS = {"posing_rms_rad": 0.05, "standing_survival": 0.90, "reach_error_m": 0.05}
-BASELINE_CAP = 3                   # the baseline runs at most this many times the hierarchy's generations
+BASELINE_CAP = 3                   # the baseline runs at most this many times the hierarchy's generation caps
 
 
 # ---------------------------------------------------------------- training with a record
@@ -243,9 +243,10 @@ def study_seed(spec, base: TrainSettings, seed: int, arms: list, a, out_dir: str
         budget = None
         if is_baseline:
             gens, wall, cpu = hier_budget
-            total = sum(base.generations[m] for m in base.modules)
+            # at least the generations, training time and CPU time the hierarchy used (it may stop at its
+            # targets before its caps), at most BASELINE_CAP times the hierarchy's generation caps
             settings.generations = {m: base.generations[m] * BASELINE_CAP for m in base.modules}
-            budget = (max(gens, total), wall, cpu)
+            budget = (gens, wall, cpu)
         print(f"seed {seed} {name}: training", file=sys.stderr, flush=True)
         t, ctl, run = train_arm(spec, settings, os.path.join(out_dir, f"events_{name}_seed{seed}.jsonl"),
                                 a.workers, budget)
@@ -292,26 +293,49 @@ def time_to_targets(run: dict) -> dict:
     return out
 
 
+def _held(values: list, n: int) -> np.ndarray:
+    """``values`` extended to length ``n`` by repeating the last one (a run that stopped keeps its result)."""
+    v = np.asarray(values, float)
+    return np.concatenate([v, np.full(n - len(v), v[-1])]) if len(v) < n else v[:n]
+
+
 def curves(runs: list, key: str):
-    """(x grid, median, q25, q75) of final-task fitness over runs against generation or wall time."""
+    """(x grid, median, q25, q75) of final-task fitness over runs against generation or wall time;
+    a run that stopped (at its targets or its budget) is held at its last value up to the longest run."""
     ys = [np.array([g["final_task"] for g in r["generations"]]) for r in runs]
     if key == "generation":
-        n = min(len(y) for y in ys)
+        n = max(len(y) for y in ys)
         x = np.arange(1, n + 1)
-        m = np.stack([y[:n] for y in ys])
+        m = np.stack([_held(y, n) for y in ys])
     else:
         ts = [np.cumsum([g["seconds"] for g in r["generations"]]) if key == "time"
               else np.array([g["cpu"] for g in r["generations"]]) for r in runs]
-        end = min(t[-1] for t in ts)
-        x = np.linspace(min(t[0] for t in ts), end, 200)
+        x = np.linspace(min(t[0] for t in ts), max(t[-1] for t in ts), 200)
         m = np.stack([y[np.clip(np.searchsorted(t, x, side="right") - 1, 0, len(y) - 1)] for y, t in zip(ys, ts)])
     return x, np.median(m, axis=0), np.percentile(m, 25, axis=0), np.percentile(m, 75, axis=0)
 
 
 def band(runs: list, field: str):
-    n = min(len(r["generations"]) for r in runs)
-    m = np.array([[g[field] for g in r["generations"][:n]] for r in runs], float)
+    n = max(len(r["generations"]) for r in runs)
+    m = np.stack([_held([g[field] for g in r["generations"]], n) for r in runs])
     return np.arange(1, n + 1), np.median(m, axis=0), np.percentile(m, 25, axis=0), np.percentile(m, 75, axis=0)
+
+
+def module_boundaries(runs: list) -> list:
+    """Per module change of a hierarchical arm (the same sequence in every run): (module started, median over the
+    runs of the generation it started after, of the training time and of the CPU time at that point). Runs that stop
+    at their targets change module at different generations; each run's own boundary counts."""
+    per_run = []
+    for r in runs:
+        mods = [g["module"] for g in r["generations"]]
+        per_run.append([(k, mods[k]) for k in range(1, len(mods)) if mods[k] != mods[k - 1]])
+    out = []
+    for j in range(min(len(b) for b in per_run)):
+        ks = [b[j][0] for b in per_run]
+        out.append((per_run[0][j][1], float(np.median(ks)),
+                    float(np.median([sum(g["seconds"] for g in r["generations"][:k]) for r, k in zip(runs, ks)])),
+                    float(np.median([r["generations"][k - 1]["cpu"] for r, k in zip(runs, ks)]))))
+    return out
 
 
 COLORS = {"hierarchy": "#1f77b4", "baseline": "#d62728"}
@@ -355,14 +379,10 @@ def plot_figure2(raw: dict, path: str) -> None:
         x, med, q1, q3 = band(runs, "best_hidden")
         ax_n.plot(x, med * 10, color=c, lw=1.2, ls=":", label=f"{name}: hidden nodes x 10")
         if not runs[0]["baseline"]:   # module boundaries (median over seeds)
-            mods = [g["module"] for g in runs[0]["generations"]]
-            for k in range(1, len(mods)):
-                if mods[k] != mods[k - 1]:
-                    tb = np.median([np.sum([g["seconds"] for g in r["generations"][:k]]) for r in runs])
-                    cb = np.median([r["generations"][k - 1]["cpu"] for r in runs])
-                    for ax, xb in ((ax_g, k + 0.5), (ax_t, tb), (ax_c, cb), (ax_s, k + 0.5), (ax_n, k + 0.5)):
-                        ax.axvline(xb, color=c, alpha=0.45, lw=0.9, ls="--")
-                    ax_g.text(k + 1, 0.02, mods[k], color=c, fontsize=8, rotation=90, va="bottom")
+            for module, k, tb, cb in module_boundaries(runs):
+                for ax, xb in ((ax_g, k + 0.5), (ax_t, tb), (ax_c, cb), (ax_s, k + 0.5), (ax_n, k + 0.5)):
+                    ax.axvline(xb, color=c, alpha=0.45, lw=0.9, ls="--")
+                ax_g.text(k + 1, 0.02, module, color=c, fontsize=8, rotation=90, va="bottom")
     ax_g.set_xlabel("generation (all modules)")
     ax_t.set_xlabel("training time (s, sum of generation times; shared machine)")
     ax_c.set_xlabel("CPU time of the training process (s)")
@@ -448,13 +468,26 @@ def _tt_cell(runs_tt, target, key, limit):
     return text + (f" ({miss} of {len(vals)} seeds not reached)" if got and miss else "")
 
 
-def write_markdown(raw: dict, path: str) -> None:
+def _rel(path: str) -> str:
+    """``path`` as the page's commands spell it (relative to the repository when inside it)."""
+    rel = os.path.relpath(os.path.abspath(path), os.path.abspath(ROOT))
+    return path if rel.startswith("..") else rel
+
+
+def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_only: bool = False) -> None:
+    """The study's page. ``study_only``: without the sections of the other study scripts (robustness, push
+    study, push limits, speciation probe), for a second page such as a reduced-budget run."""
     S = summary(raw)
+    png = os.path.relpath(os.path.abspath(png_path), os.path.dirname(os.path.abspath(path)))
     names = raw["arms"]
-    L = ["# The paper, measured: hierarchical vs baseline over seeds, push recovery, reach accuracy", "",
+    title = "hierarchical vs baseline over seeds" + (
+        "" if study_only else ", push recovery, reach accuracy") + ("" if raw["full"] else " (reduced budget)")
+    L = [f"# The paper, measured: {title}", "",
          "Regenerate everything on this page from the saved raw figures (no training):", "",
-         "    .venv/bin/python benchmarks/paper_study.py --from-json docs/paper_study.json",
-         "    .venv/bin/python benchmarks/robustness.py --from-json docs/robustness.json", "",
+         f"    .venv/bin/python benchmarks/paper_study.py --from-json {_rel(json_path)} --md {_rel(path)} "
+         f"--png {_rel(png_path)}" + (" --study-only" if study_only else ""),
+         *([] if study_only else ["    .venv/bin/python benchmarks/robustness.py --from-json docs/robustness.json"]),
+         "",
          "Measure again (the commands that made the study; seeds in separate processes are merged by "
          "`--from-json a.json,b.json`):", ""] + [f"    {c}" for c in raw.get("commands") or [raw["command"]]] + ["",
          "## Setup", "",
@@ -462,8 +495,9 @@ def write_markdown(raw: dict, path: str) -> None:
          f"{'This is the default training budget.' if raw['full'] else 'This is a reduced budget (the default is population 100, 30/50/80 generations: `--full`), the same for both approaches, chosen so that the study fits a shared 2-core machine; absolute fitness is lower than with the full budget.'}",
          *([f"- Training settings changed for every arm: `{json.dumps(raw['base_overrides'])}`."]
            if raw.get("base_overrides") else []),
-         "- The baseline runs after the hierarchy of the same seed, for at least the hierarchy's generations, its "
-         f"wall time (sum of generation times) and its CPU time, and at most {BASELINE_CAP}x its generations.",
+         "- The baseline runs after the hierarchy of the same seed, for at least the generations, the wall time "
+         "(sum of generation times) and the CPU time the hierarchy used, and at most "
+         f"{BASELINE_CAP}x the hierarchy's generation caps.",
          f"- Every generation's best genome (with the modules frozen under it, all on) is scored on the final task "
          f"(the reaching objectives, {raw['score_episodes']} held-out episodes, the same for every run): one y-axis "
          f"for both approaches. Behaviour targets are checked every {raw['check_every']} generations and at each "
@@ -489,11 +523,13 @@ def write_markdown(raw: dict, path: str) -> None:
                                                              for n in names) + " |")
     L.append("| species (max over the run) | " + " | ".join(_q(S[n]["species_max"], "{:.0f}") for n in names) + " |")
     L += comparison_lines(raw)
-    L += ["", "![Figure 2 over seeds](paper_fig2.png)", "",
-          "Figure 2 (`docs/paper_fig2.png`, made by the commands above): top, the best genome of every generation "
+    L += ["", f"![Figure 2 over seeds]({png})", "",
+          f"Figure 2 (`{_rel(png_path)}`, made by the commands above): top, the best genome of every generation "
           "scored on the final task, against generation, against training time (the sum of generation times) and "
           "against the training process's CPU time (which also counts each module's final choice); dashed "
-          "verticals: the hierarchy's module boundaries (posing | standing | reaching). Bottom: species per "
+          "verticals: the hierarchy's module boundaries (posing | standing | reaching; median over the seeds of where "
+          "each seed's module ended). A run that stopped (at its targets or its budget) is held at its last value "
+          "up to the longest run, so a median is over all seeds everywhere. Bottom: species per "
           "generation; the size of each generation's best genome (the module being evolved; the hierarchy's "
           "network is the sum of its modules); the final modules' sizes.", ""]
     L += ["## Time and generations to the behaviour targets", "",
@@ -547,6 +583,13 @@ def write_markdown(raw: dict, path: str) -> None:
     for extra in raw.get("arm_settings", {}):
         L.append(f"\nArm `{extra}` overrides: `{json.dumps(raw['arm_settings'][extra])}`")
     L += [""]
+    if study_only:
+        atomic_write_text(path, "\n".join(L) + "\n")
+        return
+    toy = os.path.join(os.path.dirname(path), "paper_toy.md")
+    if os.path.exists(toy) and os.path.abspath(toy) != os.path.abspath(path):
+        L += ["The same study at a reduced budget, with a third arm (the hierarchy with a lower compatibility "
+              "threshold, several species): [paper_toy.md](paper_toy.md).", ""]
     L += json_markdown(os.path.join(os.path.dirname(path), "speciation_probe.json"))
     L += robustness_section(os.path.join(os.path.dirname(path), "robustness.json"))
     L += push_study_section(os.path.join(os.path.dirname(path), "push_study.json"))
@@ -696,6 +739,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=os.path.join(DOCS, "paper_study.json"))
     ap.add_argument("--md", default=os.path.join(DOCS, "paper.md"))
     ap.add_argument("--png", default=os.path.join(DOCS, "paper_fig2.png"))
+    ap.add_argument("--study-only", action="store_true",
+                    help="write only the study's own sections (not robustness, push study, push limits)")
     ap.add_argument("--from-json", help="only rewrite docs/paper.md and the figure from saved raw figures")
     a = ap.parse_args(argv)
     if a.from_json:
@@ -741,7 +786,7 @@ def main(argv=None) -> int:
         raw["summary"] = summary(raw)
         atomic_write_text(a.json, json.dumps(raw, indent=1) + "\n")
     plot_figure2(raw, a.png)
-    write_markdown(raw, a.md)
+    write_markdown(raw, a.md, a.json, a.png, a.study_only)
     S = summary(raw)
     print(json.dumps({n: {"final_task_end_median": float(np.median(S[n]["final_task_end"])),
                           "final_task_at_hierarchy_end_median": float(np.median(

@@ -6,8 +6,8 @@ import pytest
 from blender_hierneat.sim.control.trajectory import TrajectoryError
 from blender_hierneat.sim.neat.genome import ControllerError
 from blender_hierneat.sim.rig.spec import RigError, RigSpec
-from blender_hierneat.sim.util.geometry import (forward_kinematics, from_heading, heading, quat_mul, quat_mul_rows,
-                                                 quat_to_mat, rotate, rotate_inverse, to_heading)
+from blender_hierneat.sim.util.geometry import (cross_rows, forward_kinematics, from_heading, heading, quat_mul,
+                                                 quat_mul_rows, quat_to_mat, rotate, rotate_inverse, to_heading)
 from blender_hierneat.sim.util.jsonio import (HierneatError, atomic_write_text, finite, is_int, load_json_file,
                                               strict_json_loads)
 
@@ -52,6 +52,18 @@ def test_rotations_agree():
     c, s = heading(q, np.array([0.0, -1.0, 0.0]))
     assert np.allclose(c * c + s * s, 1.0)
     assert np.allclose(from_heading(c, s, to_heading(c, s, v)), v)
+
+
+def test_cross_rows_gives_np_cross_bit_for_bit():
+    """The episode loop's rotations use cross_rows; a trained controller replays only if it gives np.cross's
+    bits (views of quaternion rows, broadcast constant vectors, one row and many, any magnitude)."""
+    rng = np.random.default_rng(1)
+    for b in (1, 2, 7, 100):
+        a = rng.normal(size=(b, 3)) * rng.uniform(1e-3, 1e3, size=(b, 1))
+        u = rng.normal(size=(b, 4))[:, 1:]
+        for v in (rng.normal(size=(b, 3)), np.broadcast_to(np.array([0.0, -1.0, 0.3]), (b, 3))):
+            assert np.array_equal(cross_rows(a, v), np.cross(a, v))
+            assert np.array_equal(cross_rows(u, v), np.cross(u, v))
 
 
 def test_forward_kinematics_of_a_chain():

@@ -209,7 +209,7 @@ class _Episode:
         if given_world is not None:
             self.reach_world[:] = given_world
         x = self.runner.inputs(self.qpos, self.qvel, sens, reach.astype(float), self.reach_world,
-                               self.error_sum)
+                               self.error_sum, pelvis_heading=(self.cos_a, self.sin_a))
         self.ctrl[...] = targets_from_outputs(self.cm, net.activate(x))
 
     def step(self) -> bool:

@@ -107,6 +107,8 @@ class InputBuilder:
     ``error_sum`` (B, 3): the episode's hand_error_sum state (m s, heading frame), updated in
     place: this step's error added during a reach phase while the hand is near the target, reset
     to 0 outside a reach phase. None (a caller that keeps no state): the hand_error_sum inputs are 0.
+    ``pelvis_heading``: (cos, sin) of the pelvis' heading (geometry.heading of this ``sensordata``'s
+    pelvis_quat and ``pelvis_forward``) when the caller has it already; computed here otherwise.
     """
 
     def __init__(self, cm: CompiledModel, layout: Layout, reach_scale: float = 1.0):
@@ -123,7 +125,7 @@ class InputBuilder:
         self.sum_radius = HAND_ERROR_SUM_RADIUS * reach_scale
         self.sum_limit = HAND_ERROR_SUM_LIMIT * reach_scale
 
-    def __call__(self, qpos, qvel, sensordata, reach, target, error_sum=None) -> np.ndarray:
+    def __call__(self, qpos, qvel, sensordata, reach, target, error_sum=None, pelvis_heading=None) -> np.ndarray:
         cm, s = self.cm, self.s
         B = len(qpos)
         out = np.empty((B, self.layout.n_inputs))
@@ -136,7 +138,7 @@ class InputBuilder:
         up = np.zeros((B, 3))
         up[:, 2] = 1.0
         out[:, k:k + 3] = rotate_inverse(pq, up)
-        c, sn = heading(pq, self.pelvis_forward)
+        c, sn = heading(pq, self.pelvis_forward) if pelvis_heading is None else pelvis_heading
         out[:, k + 3:k + 6] = to_heading(c, sn, sensordata[:, s["pelvis_angvel"]]) * ANGVEL_SCALE
         feet_mid = 0.5 * (sensordata[:, s["left_foot_pos"]] + sensordata[:, s["right_foot_pos"]])
         out[:, k + 6:k + 9] = to_heading(c, sn, sensordata[:, s["com"]] - feet_mid)

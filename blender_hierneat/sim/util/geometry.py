@@ -79,9 +79,27 @@ def quat_conj_rows(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (B, 3) arrays: the same operations in the same order as ``np.cross``
+    (so the same bits), without its axis handling, which cost more than the products at B = 100."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    cp = np.empty((max(len(a), len(b)), 3))
+    np.multiply(a1, b2, out=cp[:, 0])
+    tmp = a2 * b1
+    cp[:, 0] -= tmp
+    np.multiply(a2, b0, out=cp[:, 1])
+    np.multiply(a0, b2, out=tmp)
+    cp[:, 1] -= tmp
+    np.multiply(a0, b1, out=cp[:, 2])
+    np.multiply(a1, b0, out=tmp)
+    cp[:, 2] -= tmp
+    return cp
+
+
 def _rotate(w: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * cross_rows(u, v)
+    return v + w * t + cross_rows(u, t)
 
 
 def rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -204,3 +204,32 @@ def test_a_baseline_starts_with_every_modules_seeds_and_the_plain_neat_settings(
     assert reaching < union and pairs(hier.task("standing")) < union
     assert base.neat_settings(stage).weight_mutate_rate == TRAINING_NEAT["weight_mutate_rate"]
     assert hier.neat_settings("reaching").weight_mutate_rate > TRAINING_NEAT["weight_mutate_rate"]
+
+
+def test_a_module_population_overrides_the_population_for_that_module_only(tmp_path):
+    s = merge_settings({"populations": {"posing": 6, "baseline": 9}, "population": 8})
+    assert [s.neat_settings(m).pop_size for m in s.modules] == [6, 8, 8]
+    assert s.neat_settings().pop_size == 8
+    b = merge_settings({"baseline": True}, s)
+    assert b.neat_settings(b.stages()[0][0]).pop_size == 9
+    assert TrainSettings.from_dict(s.to_dict()) == s
+    # none set: the settings (and so controllers and checkpoints) are written as before the key existed
+    assert "populations" not in TrainSettings().to_dict()
+    with pytest.raises(SettingsError, match="populations.walking: unknown key; modules are"):
+        merge_settings({"populations": {"walking": 6}})
+    with pytest.raises(SettingsError, match="populations.posing must be an integer >= 4, got 2"):
+        merge_settings({"populations": {"posing": 2}})
+    # a run evolves each module at its own size
+    settings = merge_settings({**TINY, "modules": ["posing", "standing"], "generations": {"posing": 1, "standing": 1},
+                               "populations": {"posing": 6}})
+    from blender_hierneat.sim.training.trainer import local_fitness
+    sizes = []
+
+    class Counting:
+        def evaluate(self, frozen, genomes, task, seeds):
+            sizes.append((task.name, len(genomes)))
+            return local_fitness(t.runner, frozen, genomes, task, seeds)
+
+    t = Trainer(RigSpec.load(DEFAULT_RIG), settings, workers=1, evaluator=Counting())
+    t.run()
+    assert sizes[0] == ("posing", 6) and ("standing", 8) in sizes

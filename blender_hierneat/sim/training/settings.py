@@ -79,6 +79,9 @@ class TrainSettings:
     baseline: bool = False
     seed: int = 1
     population: int = 100
+    # population of single modules (task name, or "baseline" for a baseline's one stage), instead of
+    # `population`; e.g. {"posing": 50}
+    populations: dict = field(default_factory=dict)
     generations: dict = field(default_factory=lambda: {"posing": 30, "standing": 50, "reaching": 80})
     episodes: int = 1                 # episodes per individual per generation (averaged)
     final_candidates: int = 8         # top genomes re-evaluated at the end of a module
@@ -112,6 +115,12 @@ class TrainSettings:
             raise ValueError("a module is listed twice")
         if not (is_int(self.population) and self.population >= MIN_POPULATION):
             raise ValueError(f"population must be an integer >= {MIN_POPULATION}, got {self.population!r}")
+        for key, n in self.populations.items():
+            if key not in TASKS + (BASELINE_KEY,):
+                raise ValueError(f"populations: unknown module {key!r}; modules are "
+                                 f"{', '.join(TASKS + (BASELINE_KEY,))}")
+            if not (is_int(n) and n >= MIN_POPULATION):
+                raise ValueError(f"populations.{key} must be an integer >= {MIN_POPULATION}, got {n!r}")
         for m in self.modules:
             g = self.generations.get(m)
             if not (is_int(g) and g >= 1):
@@ -146,8 +155,14 @@ class TrainSettings:
         if stage is not None:
             key = BASELINE_KEY if self.is_baseline_stage(stage) else self.stage_task_name(stage)
             d.update(self.module_neat.get(key, {}))
-        d["pop_size"] = self.population
+        d["pop_size"] = self.population if stage is None else self.population_of(stage)
         return _build(NeatSettings.from_dict, {**NeatSettings().to_dict(), **d}, "neat")
+
+    def population_of(self, stage: str) -> int:
+        """The population a stage evolves: ``populations`` of its task (of ``"baseline"`` for a
+        baseline's one stage), else ``population``."""
+        key = BASELINE_KEY if self.is_baseline_stage(stage) else self.stage_task_name(stage)
+        return self.populations.get(key, self.population)
 
     def stage_plan(self) -> list[tuple[str, str, int]]:
         """(stage name, its task, generations) in training order: one stage per module, or for a
@@ -184,7 +199,12 @@ class TrainSettings:
         return dataclasses.replace(task, inputs=None) if self.is_baseline_stage(stage) else task
 
     def to_dict(self) -> dict:
-        return plain(self)
+        """Plain JSON; ``populations`` only when it sets one, so that the controllers and checkpoints of
+        runs that set none stay byte for byte what they were before it existed."""
+        d = plain(self)
+        if not d["populations"]:
+            del d["populations"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainSettings":
@@ -397,6 +417,7 @@ _TASK = _Record(TaskSettings)
 _OVERRIDES.update({
     (TrainSettings, "modules"): _List(_Str()),
     (TrainSettings, "generations"): _Map(TASKS, _Int(), "modules"),
+    (TrainSettings, "populations"): _Map(TASKS + (BASELINE_KEY,), _Int(), "modules"),
     (TrainSettings, "neat"): _NEAT,
     (TrainSettings, "module_neat"): _Map(TASKS + (BASELINE_KEY,), _NEAT, "modules"),
     (TrainSettings, "tasks"): _Map(TASKS, _TASK, "tasks", base_for=lambda k: default_task(k).to_dict()),

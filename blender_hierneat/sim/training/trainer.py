@@ -254,7 +254,7 @@ class Trainer:
                        "best_connections": sum(1 for c in self.final_pool[0].connections.values() if c.enabled)}
                 self.history.append(row)
                 self.reporter.generation_done(row, generations=generations, fitness_max=fmax,
-                                              evaluations=s.population * s.episodes)
+                                              evaluations=s.population_of(stage) * s.episodes)
                 self.save_checkpoint()
             self.frozen.append(best)
             self.best_check = None

@@ -215,6 +215,9 @@ def test_a_module_population_overrides_the_population_for_that_module_only(tmp_p
     assert TrainSettings.from_dict(s.to_dict()) == s
     # none set: the settings (and so controllers and checkpoints) are written as before the key existed
     assert "populations" not in TrainSettings().to_dict()
+    # resume compares what each module really evolves with
+    assert settings_differences(s, merge_settings({"populations": {"posing": 6, "standing": 8}}, s)) == []
+    assert settings_differences(s, merge_settings({"populations": {"posing": 7}}, s)) == ["populations.posing 6 vs 7"]
     with pytest.raises(SettingsError, match="populations.walking: unknown key; modules are"):
         merge_settings({"populations": {"walking": 6}})
     with pytest.raises(SettingsError, match="populations.posing must be an integer >= 4, got 2"):

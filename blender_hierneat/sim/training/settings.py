@@ -500,10 +500,12 @@ def effective_settings(s: TrainSettings) -> dict:
             flat[prefix] = value
 
     for k, v in s.to_dict().items():
-        if k not in ("generations", "tasks", "neat", "module_neat"):
+        if k not in ("generations", "populations", "tasks", "neat", "module_neat"):
             put(k, v)
     for stage, gens in s.stages():
         flat[f"generations.{stage}"] = gens
+        if s.population_of(stage) != s.population:
+            flat[f"populations.{stage}"] = s.population_of(stage)
         put(f"tasks.{stage}", s.stage_task(stage).to_dict())
         neat = s.neat_settings(stage).to_dict()
         neat.pop("pop_size")                       # that is the population

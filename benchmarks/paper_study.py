@@ -97,7 +97,7 @@ class RecordingTrainer(Trainer):
 
 
 def train_arm(spec, settings: TrainSettings, events_path: str, workers: int, budget=None):
-    """Run one arm; ``budget``: (generations, wall s, cpu s) the run must reach before it stops
+    """Run one arm; ``budget``: (generations, wall s or None, cpu s) the run must reach before it stops
     (then it stops after the generation that reaches all three, or at its generation cap)."""
     holder = {}
 
@@ -105,7 +105,7 @@ def train_arm(spec, settings: TrainSettings, events_path: str, workers: int, bud
         if budget is None:
             return
         gens, wall, cpu = budget
-        if len(rows) >= gens and sum(r["seconds"] for r in rows) >= wall and rows[-1]["cpu"] >= cpu:
+        if len(rows) >= gens and (wall is None or sum(r["seconds"] for r in rows) >= wall) and rows[-1]["cpu"] >= cpu:
             holder["trainer"].cancel_requested.set()
 
     if os.path.exists(events_path):
@@ -246,7 +246,7 @@ def study_seed(spec, base: TrainSettings, seed: int, arms: list, a, out_dir: str
             # at least the generations, training time and CPU time the hierarchy used (it may stop at its
             # targets before its caps), at most BASELINE_CAP times the hierarchy's generation caps
             settings.generations = {m: base.generations[m] * BASELINE_CAP for m in base.modules}
-            budget = (gens, wall, cpu)
+            budget = (gens, wall if a.budget == "wall" else None, cpu)
         print(f"seed {seed} {name}: training", file=sys.stderr, flush=True)
         t, ctl, run = train_arm(spec, settings, os.path.join(out_dir, f"events_{name}_seed{seed}.jsonl"),
                                 a.workers, budget)
@@ -266,6 +266,8 @@ def study_seed(spec, base: TrainSettings, seed: int, arms: list, a, out_dir: str
         modules = ctl.modules
         last = modules[-1]
         final_fig = behaviour(t, modules[:-1], [last.genome], last.task, a.final_trials, pd)[0]
+        if is_baseline:
+            run["budget_rule"] = a.budget
         run.update(name=name, baseline=is_baseline, pd_alone_survival=pd, final=final_fig,
                    modules=[{"name": m.name, **network_size(m.genome, t.layout.n_outputs)} for m in modules],
                    scoring_s=round(time.monotonic() - t1, 1), settings=settings.to_dict())
@@ -474,6 +476,20 @@ def _rel(path: str) -> str:
     return path if rel.startswith("..") else rel
 
 
+def _wall_rule(raw: dict) -> str:
+    """What the seeds' baselines had to match of the hierarchy's wall time (``--budget``)."""
+    rules = {s["seed"]: s["arms"]["baseline"].get("budget_rule", "wall") for s in raw["seeds"] if "baseline" in s["arms"]}
+    wall = [k for k, v in rules.items() if v == "wall"]
+    text = ("; also, its generation times (target checks not counted) had to add up to the hierarchy's whole-run "
+            "wall time (target checks and final choices counted)")
+    if len(wall) == len(rules):
+        return text
+    if not wall:
+        return " (not its wall time: `--budget cpu`, for a shared machine whose load changes the wall time)"
+    return (f" (seeds {', '.join(map(str, sorted(set(rules) - set(wall))))}: `--budget cpu`; seeds "
+            f"{', '.join(map(str, wall))}{text})")
+
+
 def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_only: bool = False) -> None:
     """The study's page. ``study_only``: without the sections of the other study scripts (robustness, push
     study, push limits, speciation probe), for a second page such as a reduced-budget run."""
@@ -495,9 +511,9 @@ def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_on
          f"{'This is the default training budget.' if raw['full'] else 'This is a reduced budget (the default is population 100, 30/50/80 generations: `--full`), the same for both approaches, chosen so that the study fits a shared 2-core machine; absolute fitness is lower than with the full budget.'}",
          *([f"- Training settings changed for every arm: `{json.dumps(raw['base_overrides'])}`."]
            if raw.get("base_overrides") else []),
-         "- The baseline runs after the hierarchy of the same seed, for at least the generations, the wall time "
-         "(sum of generation times) and the CPU time the hierarchy used, and at most "
-         f"{BASELINE_CAP}x the hierarchy's generation caps.",
+         "- The baseline runs after the hierarchy of the same seed, for at least the generations and the CPU "
+         "time the hierarchy used" + _wall_rule(raw) + f", and at most {BASELINE_CAP}x the hierarchy's "
+         "generation caps.",
          f"- Every generation's best genome (with the modules frozen under it, all on) is scored on the final task "
          f"(the reaching objectives, {raw['score_episodes']} held-out episodes, the same for every run): one y-axis "
          f"for both approaches. Behaviour targets are checked every {raw['check_every']} generations and at each "
@@ -729,6 +745,9 @@ def main(argv=None) -> int:
                     help="overrides of the default TrainSettings for every arm (e.g. a smaller final choice)")
     ap.add_argument("--arms-only", action="store_true",
                     help="run only the --arm arms (merge with the main study's JSON by --from-json)")
+    ap.add_argument("--budget", choices=("wall", "cpu"), default="wall",
+                    help="the baseline runs at least the hierarchy's generations and CPU time, and with 'wall' "
+                         "(for an idle machine) also generation times adding up to the hierarchy's whole-run wall time")
     ap.add_argument("--score-episodes", type=int, default=3)
     ap.add_argument("--check-every", type=int, default=4)
     ap.add_argument("--check-trials", type=int, default=10)

@@ -1,14 +1,15 @@
 """The paper's Figure 2, measured over seeds: hierarchical vs baseline (docs/paper.md, docs/paper_fig2.png).
 
     .venv/bin/python benchmarks/paper_study.py --seeds 1,2,3,4,5 [--population 40]
-        [--generations posing=8,standing=12,reaching=20] [--full] [--arm NAME=settings.json ...]
+        [--generations posing=8,standing=12,reaching=20] [--full] [--budget wall|cpu] [--arm NAME=settings.json ...]
         [--json docs/paper_study.json] [--from-json docs/paper_study.json]
 
 Per seed, in turn (so that the machine's load hits both alike): the hierarchy
 (posing -> standing -> reaching, the given budget), then the baseline (one
 network evolved from scratch on the final, reaching objectives) for at least
-the generations, wall time and CPU time the hierarchy used, and at most 3x the
-hierarchy's generation caps. ``--full`` is the default training budget (population 100,
+the generations and CPU time the hierarchy used (and with ``--budget wall``, the
+default, generation times adding up to the hierarchy's whole-run wall time), and
+at most 3x the hierarchy's generation caps. ``--full`` is the default training budget (population 100,
 30/50/80 generations). ``--arm`` adds a hierarchical arm whose settings are
 the study's plus the overrides in a JSON file (e.g. NEAT compatibility
 settings), run on the same seeds.

@@ -603,14 +603,13 @@ class FastGenome(DefaultGenome):
         check = config.feed_forward and not fit_acyclic
         succ = {}
         child = self.connections
-        fit_get, other_get, new = fit_by_inn.get, other_by_inn.get, object.__new__
         # The same set expression as stock (sets built the same way from the same keys), so the
         # (hash-defined) iteration order and hence the sequence of random draws is identical.
         for inn in fit_inns | other_inns:
-            cg1 = fit_get(inn)
+            cg1 = fit_by_inn.get(inn)
             if cg1 is None:
                 continue  # genes of the less fit parent only are never inherited
-            cg2 = other_get(inn)
+            cg2 = other_by_inn.get(inn)
             if cg2 is None:
                 gene = cg1.copy()
             elif cg1.key != cg2.key:
@@ -618,18 +617,6 @@ class FastGenome(DefaultGenome):
                     f"Innovation number collision: innovation {inn} assigned to both "
                     f"{cg1.key} and {cg2.key}. Treating as disjoint genes.", RuntimeWarning)
                 gene = cg1.copy()
-            elif type(cg1) is FastConnectionGene:
-                # FastConnectionGene.crossover written out (the same draws, in the same order): this
-                # loop runs for every gene of every child, and the call was a good part of its cost
-                gene = new(FastConnectionGene)
-                gene.key = cg1.key
-                gene.innovation = inn
-                gene.weight = cg1.weight if random() > 0.5 else cg2.weight
-                e1, e2 = cg1.enabled, cg2.enabled
-                gene.enabled = e1 if random() > 0.5 else e2
-                if not e1 or not e2:
-                    if random() < 0.75:
-                        gene.enabled = False
             else:
                 gene = cg1.crossover(cg2)
             if check:

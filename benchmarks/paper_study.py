@@ -480,15 +480,16 @@ def _rel(path: str) -> str:
 def _wall_rule(raw: dict) -> str:
     """What the seeds' baselines had to match of the hierarchy's wall time (``--budget``)."""
     rules = {s["seed"]: s["arms"]["baseline"].get("budget_rule", "wall") for s in raw["seeds"] if "baseline" in s["arms"]}
-    wall = [k for k, v in rules.items() if v == "wall"]
-    text = ("; also, its generation times (target checks not counted) had to add up to the hierarchy's whole-run "
-            "wall time (target checks and final choices counted)")
-    if len(wall) == len(rules):
-        return text
+    wall = sorted(k for k, v in rules.items() if v == "wall")
+    cpu = sorted(set(rules) - set(wall))
+    text = ("generation times (target checks not counted) adding up to the hierarchy's whole-run wall time "
+            "(target checks and final choices counted)")
+    if not cpu:
+        return f", and {text}"
+    why = "`--budget cpu`: a shared machine's load changes wall time"
     if not wall:
-        return " (not its wall time: `--budget cpu`, for a shared machine whose load changes the wall time)"
-    return (f" (seeds {', '.join(map(str, sorted(set(rules) - set(wall))))}: `--budget cpu`; seeds "
-            f"{', '.join(map(str, wall))}{text})")
+        return f" ({why})"
+    return (f"; seeds {', '.join(map(str, wall))} also {text}; seeds {', '.join(map(str, cpu))} not ({why})")
 
 
 def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_only: bool = False) -> None:
@@ -513,7 +514,7 @@ def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_on
          *([f"- Training settings changed for every arm: `{json.dumps(raw['base_overrides'])}`."]
            if raw.get("base_overrides") else []),
          "- The baseline runs after the hierarchy of the same seed, for at least the generations and the CPU "
-         "time the hierarchy used" + _wall_rule(raw) + f", and at most {BASELINE_CAP}x the hierarchy's "
+         "time the hierarchy used" + _wall_rule(raw) + f"; and at most {BASELINE_CAP}x the hierarchy's "
          "generation caps.",
          f"- Every generation's best genome (with the modules frozen under it, all on) is scored on the final task "
          f"(the reaching objectives, {raw['score_episodes']} held-out episodes, the same for every run): one y-axis "

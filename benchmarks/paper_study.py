@@ -518,7 +518,10 @@ def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_on
          "generation caps.",
          f"- Every generation's best genome (with the modules frozen under it, all on) is scored on the final task "
          f"(the reaching objectives, {raw['score_episodes']} held-out episodes, the same for every run): one y-axis "
-         f"for both approaches. Behaviour targets are checked every {raw['check_every']} generations and at each "
+         f"for both approaches. Behaviour targets (this study's own: posing RMS <= {TARGETS['posing_rms_rad']} rad; "
+         f"standing >= {TARGETS['standing_survival']:.0%} of 10 s under the default pushes and above PD alone; "
+         f"reaching median <= {100 * TARGETS['reach_error_m']:.0f} cm with no falls; training's own reaching target "
+         f"is stricter) are checked every {raw['check_every']} generations and at each "
          f"module's last, on {raw['check_trials']} held-out trials; the final controllers on {raw['final_trials']}.",
          f"- Machine: {raw['machine']}; shared with other jobs (load average at the runs' starts and ends: "
          f"{min(x for n in names for p in S[n]['loadavg'] for x in p):.1f}–{max(x for n in names for p in S[n]['loadavg'] for x in p):.1f}), "

@@ -153,16 +153,18 @@ class TrainSettings:
         ``"baseline"`` for a baseline's one stage)."""
         d = dict(self.neat)
         if stage is not None:
-            key = BASELINE_KEY if self.is_baseline_stage(stage) else self.stage_task_name(stage)
-            d.update(self.module_neat.get(key, {}))
+            d.update(self.module_neat.get(self.module_key(stage), {}))
         d["pop_size"] = self.population if stage is None else self.population_of(stage)
         return _build(NeatSettings.from_dict, {**NeatSettings().to_dict(), **d}, "neat")
 
+    def module_key(self, stage: str) -> str:
+        """A stage's key in the per-module settings (``module_neat``, ``populations``): its task, or
+        ``"baseline"`` for a baseline's one stage."""
+        return BASELINE_KEY if self.is_baseline_stage(stage) else self.stage_task_name(stage)
+
     def population_of(self, stage: str) -> int:
-        """The population a stage evolves: ``populations`` of its task (of ``"baseline"`` for a
-        baseline's one stage), else ``population``."""
-        key = BASELINE_KEY if self.is_baseline_stage(stage) else self.stage_task_name(stage)
-        return self.populations.get(key, self.population)
+        """The population a stage evolves: ``populations`` of its module key, else ``population``."""
+        return self.populations.get(self.module_key(stage), self.population)
 
     def stage_plan(self) -> list[tuple[str, str, int]]:
         """(stage name, its task, generations) in training order: one stage per module, or for a

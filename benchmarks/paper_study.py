@@ -492,6 +492,23 @@ def _wall_rule(raw: dict) -> str:
     return (f"; seeds {', '.join(map(str, wall))} also {text}; seeds {', '.join(map(str, cpu))} not ({why})")
 
 
+def _arm_headers(names: list, S: dict) -> list:
+    """The tables' arm columns: with each arm's seed count when the arms ran on different numbers of seeds
+    (an extra arm run on fewer seeds than the main study)."""
+    counts = {S[n]["seeds"] for n in names}
+    return list(names) if len(counts) == 1 else [f"{n} ({S[n]['seeds']} seeds)" for n in names]
+
+
+def _arm_seeds(raw: dict) -> str:
+    """Which seeds an arm ran on, for each arm that did not run on every seed."""
+    parts = []
+    for n in raw["arms"]:
+        mine = [s["seed"] for s in raw["seeds"] if n in s["arms"]]
+        if len(mine) < len(raw["seeds"]):
+            parts.append(f"`{n}` on seed{'s' if len(mine) > 1 else ''} {', '.join(map(str, mine))} only")
+    return f" ({'; '.join(parts)})" if parts else ""
+
+
 def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_only: bool = False) -> None:
     """The study's page. ``study_only``: without the sections of the other study scripts (robustness, push
     study, push limits, speciation probe), for a second page such as a reduced-budget run."""
@@ -509,7 +526,7 @@ def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_on
          "Measure again (the commands that made the study; seeds in separate processes are merged by "
          "`--from-json a.json,b.json`):", ""] + [f"    {c}" for c in raw.get("commands") or [raw["command"]]] + ["",
          "## Setup", "",
-         f"- Seeds {', '.join(str(s['seed']) for s in raw['seeds'])}; **budget: {raw['budget_label']}**. "
+         f"- Seeds {', '.join(str(s['seed']) for s in raw['seeds'])}{_arm_seeds(raw)}; **budget: {raw['budget_label']}**. "
          f"{'This is the default training budget.' if raw['full'] else 'This is a reduced budget (the default is population 100, 30/50/80 generations: `--full`), the same for both approaches, chosen so that the study fits a shared 2-core machine; absolute fitness is lower than with the full budget.'}",
          *([f"- Training settings changed for every arm: `{json.dumps(raw['base_overrides'])}`."]
            if raw.get("base_overrides") else []),
@@ -526,8 +543,9 @@ def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_on
          f"- Machine: {raw['machine']}; shared with other jobs (load average at the runs' starts and ends: "
          f"{min(x for n in names for p in S[n]['loadavg'] for x in p):.1f}–{max(x for n in names for p in S[n]['loadavg'] for x in p):.1f}), "
          "so wall times are pessimistic and noisy; CPU times are less affected by the load.", ""]
+    heads = _arm_headers(names, S)
     L += ["## Headline (median [interquartile range] over seeds)", "",
-          "| | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+          "| | " + " | ".join(heads) + " |", "|---" * (len(names) + 1) + "|"]
     rows = [("generations", "generations", "{:.0f}"), ("sum of generation times (s)", "wall_s", "{:.0f}"),
             ("whole run, wall (s; with model set-up and each module's final choice)", "run_wall_s", "{:.0f}"),
             ("CPU time (s)", "cpu_s", "{:.0f}"),
@@ -556,7 +574,7 @@ def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_on
     L += ["## Time and generations to the behaviour targets", "",
           "First checked generation whose controller (all modules so far on) meets the target: generations, sum of "
           "generation times (s) and CPU time (s), median [IQR] over the seeds that reached it.", "",
-          "| target | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+          "| target | " + " | ".join(heads) + " |", "|---" * (len(names) + 1) + "|"]
     for target in ("posing", "standing", "reaching", "all"):
         cells = []
         for n in names:

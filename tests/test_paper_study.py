@@ -85,3 +85,35 @@ def test_from_json_writes_the_page_and_the_figure_of_runs_of_different_lengths(s
     merged = json.loads(out.read_text())
     assert merged["summary"]["hierarchy"]["generations"] == [3, 5]
     assert merged["summary"]["baseline"]["final_task_end"] == pytest.approx([0.4, 0.4])
+
+
+def test_an_arm_run_on_fewer_seeds_is_named_with_its_seed_count_and_compared_on_its_own_seeds(study, tmp_path):
+    def raw_of(seeds, arms):
+        return {"command": "paper_study.py --full --seeds " + ",".join(map(str, seeds)), "full": True, "population": 100,
+                "generations": {"posing": 30, "standing": 50, "reaching": 80}, "budget_label": "population 100",
+                "arms": list(arms), "arm_settings": {}, "base_overrides": {}, "score_episodes": 3,
+                "check_every": 4, "check_trials": 10, "final_trials": 20, "machine": "test",
+                "seeds": [{"seed": s, "arms": {n: f(s) for n, f in arms.items()}} for s in seeds]}
+
+    def hier(score):
+        return lambda s: _run([("posing", 1), ("standing", 1), ("reaching", 2)], [0.1, 0.2, 0.3, score * s])
+
+    main = raw_of([1, 2, 3], {"hierarchy": hier(0.1),
+                              "baseline": lambda s: _run([("baseline_reaching", 5)], [0.1] * 5, baseline=True)})
+    extra = raw_of([1, 2], {"speciated": hier(0.2)})
+    extra["arm_settings"] = {"speciated": {"neat": {"compatibility_threshold": 2.0}}}
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps(main))
+    b.write_text(json.dumps(extra))
+    md, png, out = tmp_path / "page.md", tmp_path / "fig.png", tmp_path / "merged.json"
+    study.main(["--from-json", f"{a},{b}", "--json", str(out), "--md", str(md), "--png", str(png), "--study-only"])
+    text = md.read_text()
+    assert "- Seeds 1, 2, 3 (`speciated` on seeds 1, 2 only);" in text
+    assert "| | hierarchy (3 seeds) | baseline (3 seeds) | speciated (2 seeds) |" in text
+    assert "| target | hierarchy (3 seeds) | baseline (3 seeds) | speciated (2 seeds) |" in text
+    # against the hierarchy on the seeds both ran: 0.1, 0.2 against 0.2, 0.4
+    assert "**Hierarchy vs speciated** on the final task (fitness / max, 2 seeds)" in text
+    assert "The hierarchy is ahead in 0 of 2 seeds at equal time" in text
+    merged = json.loads(out.read_text())
+    assert merged["commands"] == ["paper_study.py --full --seeds 1,2,3", "paper_study.py --full --seeds 1,2"]
+    assert merged["summary"]["speciated"]["seeds"] == 2

@@ -371,7 +371,7 @@ def plot_figure2(raw: dict, path: str) -> None:
             ax_c.plot([g["cpu"] for g in r["generations"]], y, color=c, alpha=0.18, lw=0.8)
         for ax, key in ((ax_g, "generation"), (ax_t, "time"), (ax_c, "cpu")):
             x, med, q1, q3 = curves(runs, key)
-            ax.plot(x, med, color=c, lw=2, label=f"{name}: median of {len(runs)} seeds")
+            ax.plot(x, med, color=c, lw=2, label=f"{name}: median of {len(runs)} seeds" if len(runs) > 1 else f"{name}: 1 seed")
             ax.fill_between(x, q1, q3, color=c, alpha=0.2, lw=0)
         x, med, q1, q3 = band(runs, "species")
         ax_s.plot(x, med, color=c, lw=1.8, label=name)
@@ -496,7 +496,8 @@ def _arm_headers(names: list, S: dict) -> list:
     """The tables' arm columns: with each arm's seed count when the arms ran on different numbers of seeds
     (an extra arm run on fewer seeds than the main study)."""
     counts = {S[n]["seeds"] for n in names}
-    return list(names) if len(counts) == 1 else [f"{n} ({S[n]['seeds']} seeds)" for n in names]
+    return list(names) if len(counts) == 1 else [f"{n} ({S[n]['seeds']} seed{'s' if S[n]['seeds'] > 1 else ''})"
+                                                 for n in names]
 
 
 def _arm_seeds(raw: dict) -> str:

@@ -101,19 +101,22 @@ def test_an_arm_run_on_fewer_seeds_is_named_with_its_seed_count_and_compared_on_
     main = raw_of([1, 2, 3], {"hierarchy": hier(0.1),
                               "baseline": lambda s: _run([("baseline_reaching", 5)], [0.1] * 5, baseline=True)})
     extra = raw_of([1, 2], {"speciated": hier(0.2)})
+    lone = raw_of([3], {"slow": hier(0.05)})
     extra["arm_settings"] = {"speciated": {"neat": {"compatibility_threshold": 2.0}}}
-    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a, b, c = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "c.json"
     a.write_text(json.dumps(main))
     b.write_text(json.dumps(extra))
+    c.write_text(json.dumps(lone))
     md, png, out = tmp_path / "page.md", tmp_path / "fig.png", tmp_path / "merged.json"
-    study.main(["--from-json", f"{a},{b}", "--json", str(out), "--md", str(md), "--png", str(png), "--study-only"])
+    study.main(["--from-json", f"{a},{b},{c}", "--json", str(out), "--md", str(md), "--png", str(png), "--study-only"])
     text = md.read_text()
-    assert "- Seeds 1, 2, 3 (`speciated` on seeds 1, 2 only);" in text
-    assert "| | hierarchy (3 seeds) | baseline (3 seeds) | speciated (2 seeds) |" in text
-    assert "| target | hierarchy (3 seeds) | baseline (3 seeds) | speciated (2 seeds) |" in text
+    assert "- Seeds 1, 2, 3 (`speciated` on seeds 1, 2 only; `slow` on seed 3 only);" in text
+    assert "| | hierarchy (3 seeds) | baseline (3 seeds) | speciated (2 seeds) | slow (1 seed) |" in text
+    assert "| target | hierarchy (3 seeds) | baseline (3 seeds) | speciated (2 seeds) | slow (1 seed) |" in text
     # against the hierarchy on the seeds both ran: 0.1, 0.2 against 0.2, 0.4
     assert "**Hierarchy vs speciated** on the final task (fitness / max, 2 seeds)" in text
     assert "The hierarchy is ahead in 0 of 2 seeds at equal time" in text
     merged = json.loads(out.read_text())
-    assert merged["commands"] == ["paper_study.py --full --seeds 1,2,3", "paper_study.py --full --seeds 1,2"]
+    assert merged["commands"] == ["paper_study.py --full --seeds 1,2,3", "paper_study.py --full --seeds 1,2",
+                                  "paper_study.py --full --seeds 3"]
     assert merged["summary"]["speciated"]["seeds"] == 2

@@ -712,7 +712,7 @@ def comparison_lines(raw: dict) -> list:
             o_at.append(o["generations"][k]["final_task"] if k >= 0 else 0.0)
         ahead_end = sum(1 for a, b in zip(h_end, o_end) if a > b)
         ahead_at = sum(1 for a, b in zip(h_end, o_at) if a > b)
-        L += ["", f"**Hierarchy vs {name}** on the final task (fitness / max, {len(hs)} seeds): the hierarchy ends at "
+        L += ["", f"**Hierarchy vs {name}** on the final task (fitness / max, {len(hs)} seed{'s' if len(hs) > 1 else ''}): the hierarchy ends at "
               f"{np.median(h_end):.3f} (median; seeds {', '.join(f'{x:.3f}' for x in h_end)}); {name} at the same "
               f"training time {np.median(o_at):.3f} ({', '.join(f'{x:.3f}' for x in o_at)}) and at the end of its own "
               f"run {np.median(o_end):.3f} ({', '.join(f'{x:.3f}' for x in o_end)}). The hierarchy is ahead in "

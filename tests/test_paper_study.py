@@ -116,6 +116,7 @@ def test_an_arm_run_on_fewer_seeds_is_named_with_its_seed_count_and_compared_on_
     # against the hierarchy on the seeds both ran: 0.1, 0.2 against 0.2, 0.4
     assert "**Hierarchy vs speciated** on the final task (fitness / max, 2 seeds)" in text
     assert "The hierarchy is ahead in 0 of 2 seeds at equal time" in text
+    assert "**Hierarchy vs slow** on the final task (fitness / max, 1 seed):" in text
     merged = json.loads(out.read_text())
     assert merged["commands"] == ["paper_study.py --full --seeds 1,2,3", "paper_study.py --full --seeds 1,2",
                                   "paper_study.py --full --seeds 3"]

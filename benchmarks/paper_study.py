@@ -492,12 +492,16 @@ def _wall_rule(raw: dict) -> str:
     return (f"; seeds {', '.join(map(str, wall))} also {text}; seeds {', '.join(map(str, cpu))} not ({why})")
 
 
+def _n_seeds(n: int) -> str:
+    """'1 seed', '5 seeds'."""
+    return f"{n} seed{'s' if n != 1 else ''}"
+
+
 def _arm_headers(names: list, S: dict) -> list:
     """The tables' arm columns: with each arm's seed count when the arms ran on different numbers of seeds
     (an extra arm run on fewer seeds than the main study)."""
     counts = {S[n]["seeds"] for n in names}
-    return list(names) if len(counts) == 1 else [f"{n} ({S[n]['seeds']} seed{'s' if S[n]['seeds'] > 1 else ''})"
-                                                 for n in names]
+    return list(names) if len(counts) == 1 else [f"{n} ({_n_seeds(S[n]['seeds'])})" for n in names]
 
 
 def _arm_seeds(raw: dict) -> str:
@@ -712,7 +716,7 @@ def comparison_lines(raw: dict) -> list:
             o_at.append(o["generations"][k]["final_task"] if k >= 0 else 0.0)
         ahead_end = sum(1 for a, b in zip(h_end, o_end) if a > b)
         ahead_at = sum(1 for a, b in zip(h_end, o_at) if a > b)
-        L += ["", f"**Hierarchy vs {name}** on the final task (fitness / max, {len(hs)} seed{'s' if len(hs) > 1 else ''}): the hierarchy ends at "
+        L += ["", f"**Hierarchy vs {name}** on the final task (fitness / max, {_n_seeds(len(hs))}): the hierarchy ends at "
               f"{np.median(h_end):.3f} (median; seeds {', '.join(f'{x:.3f}' for x in h_end)}); {name} at the same "
               f"training time {np.median(o_at):.3f} ({', '.join(f'{x:.3f}' for x in o_at)}) and at the end of its own "
               f"run {np.median(o_end):.3f} ({', '.join(f'{x:.3f}' for x in o_end)}). The hierarchy is ahead in "

@@ -222,6 +222,11 @@ def network_size(genome, n_outputs: int) -> dict:
             "connections": sum(1 for c in genome.connections.values() if c.enabled)}
 
 
+# The paper's start, for every arm: reaching's seed connections at weight 0 (not the kinematic prior
+# that is the product's default since 2026-12-17), so the study measures the paper's method.
+PAPER_START = {"tasks": {"reaching": {"seed_weights": "zero"}}}
+
+
 def with_overrides(settings: dict, overrides: dict) -> dict:
     """TrainSettings dict + overrides; the dict-valued settings (neat, module_neat, tasks) are merged key by key."""
     out = dict(settings)
@@ -533,6 +538,9 @@ def write_markdown(raw: dict, path: str, json_path: str, png_path: str, study_on
          "## Setup", "",
          f"- Seeds {', '.join(str(s['seed']) for s in raw['seeds'])}{_arm_seeds(raw)}; **budget: {raw['budget_label']}**. "
          f"{'This is the default training budget.' if raw['full'] else 'This is a reduced budget (the default is population 100, 30/50/80 generations: `--full`), the same for both approaches, chosen so that the study fits a shared 2-core machine; absolute fitness is lower than with the full budget.'}",
+         "- Every arm starts reaching's seed connections at weight 0, as the paper's networks start "
+         f"(`{json.dumps(PAPER_START)}`); the product's default since 2026-12-17 starts them from a kinematic "
+         "prior instead (README, How it works), which this study does not measure.",
          *([f"- Training settings changed for every arm: `{json.dumps(raw['base_overrides'])}`."]
            if raw.get("base_overrides") else []),
          "- The baseline runs after the hierarchy of the same seed, for at least the generations and the CPU "
@@ -794,7 +802,7 @@ def main(argv=None) -> int:
         raw = load_merged(a.from_json.split(","))
         atomic_write_text(a.json, json.dumps({**raw, "summary": summary(raw)}, indent=1) + "\n")
     else:
-        base = TrainSettings()
+        base = TrainSettings.from_dict(with_overrides(TrainSettings().to_dict(), PAPER_START))
         base_overrides = {}
         if a.base:
             with open(a.base, encoding="utf-8") as fh:

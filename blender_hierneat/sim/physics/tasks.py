@@ -67,6 +67,9 @@ class ReachSettings:
     elevation_deg: tuple[float, float] = (-40.0, 20.0)  # 0 = shoulder height
 
 
+SEED_WEIGHTS = ("zero", "kinematic")
+
+
 @dataclass
 class TaskSettings:
     """One module's task: episode length, objectives with weights and scales, failure thresholds."""
@@ -86,6 +89,11 @@ class TaskSettings:
     # starts as "change nothing"): pairs of [input name patterns (fnmatch on the layout's
     # input names), DoF patterns (see match_dofs)]. Evolution tunes and extends them.
     seed_connections: list = field(default_factory=list)
+    # What weights the seed connections start with: "zero" (the module starts as "change nothing"),
+    # or "kinematic" (a task with reach settings: reach_prior's linear inverse kinematics and
+    # proportional-integral correction of the hand error for this rig's right arm, on the seed
+    # connections it covers; the rest stay 0).
+    seed_weights: str = "zero"
     # The inputs the module reads: input name patterns (fnmatch on the layout's names). None:
     # every input except the reach control inputs (all of them for a reaching task).
     inputs: Optional[list] = None
@@ -115,6 +123,11 @@ class TaskSettings:
     def validate(self) -> None:
         if self.name not in TASKS:
             raise ValueError(f"unknown task {self.name!r}; tasks are {', '.join(TASKS)}")
+        if self.seed_weights not in SEED_WEIGHTS:
+            raise ValueError(f"task {self.name}: seed_weights must be one of {', '.join(SEED_WEIGHTS)}, "
+                             f"got {self.seed_weights!r}")
+        if self.seed_weights == "kinematic" and self.reach is None:
+            raise ValueError(f"task {self.name}: seed_weights \"kinematic\" needs reach settings (a reaching task)")
         if not (self.seconds > 0 and math.isfinite(self.seconds)):
             raise ValueError(f"task {self.name}: seconds must be positive")
         for k, w in self.weights.items():
@@ -307,6 +320,15 @@ def default_task(name: str) -> TaskSettings:
     across rigs and seeds, reading the bias 82.5-97.5 %, never below PD alone (bench_rigs,
     README "Any character"); the default rig's posing met its target as soon (generation 10).
 
+    Reaching's seed connections start from the kinematic reach prior (``seed_weights``,
+    physics/reach_prior.py): a linear inverse-kinematics map of the rig's right arm with a
+    proportional-integral correction of the hand error, computed from the compiled model. Alone, on
+    the default humanoid's shipped posing and standing, it brings the hand to 0.3 cm of its targets
+    (20 unseen trials, no falls). From weight 0, seed 1's reach error at its checks of generations
+    5 / 10 / 15 / 20 was 34.6 / 17.1 / 3.3 / 1.9 cm, and reaching needed 20, 20 and 50 generations to
+    its target on seeds 1-3; from the prior it meets it at the first check, generation 5, on all three
+    (docs/training.md). ``"seed_weights": "zero"`` is the paper's start (the paper study uses it).
+
     Reaching reads the reach inputs only (``inputs``): outside a reach phase they are all 0, so
     its module adds nothing to standing (its hidden nodes have no bias: training.settings'
     MODULE_NEAT) and cannot undo standing's balance under pushes (seed 2, the same 40 pushed episodes at its checks: 82.5 %
@@ -328,7 +350,8 @@ def default_task(name: str) -> TaskSettings:
                                      "reach": 3.0, "torque": 0.5},
                             scales=dict(DEFAULT_SCALES), target_pose=dict(DEFAULT_TARGET_POSE),
                             pose_dofs=["*", "!@right_arm"], reach=ReachSettings(),
-                            seed_connections=[[REACH_INPUTS, RIGHT_ARM_OUTPUTS]], inputs=list(REACH_INPUTS))
+                            seed_connections=[[REACH_INPUTS, RIGHT_ARM_OUTPUTS]], inputs=list(REACH_INPUTS),
+                            seed_weights="kinematic")
     # the reaching arm is free: J (the posed DoFs) leaves it out, as the paper chooses J by task
     raise ValueError(f"unknown task {name!r}; tasks are {', '.join(TASKS)}")
 

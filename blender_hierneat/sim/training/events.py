@@ -5,8 +5,9 @@ seconds, elapsed), target_check (module, generation, met, figures, target,
 generations_run, and choice "adds nothing" for the check of the module with every weight 0
 at a cap whose target was missed), checkpoint (path), module_done (module, best, generations_run and,
 when targets are checked, target_met, target, figures, and kept when a missed target shipped
-an earlier check's choice or a module that adds nothing), done (controller), error
-(message), cancelled.
+an earlier check's choice or a module that adds nothing), seed_weights (module, kind
+"kinematic", connections set, and the reach prior's fit: fit_median_m, fit_max_m, targets),
+done (controller), error (message), cancelled.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from typing import IO, Iterator, Optional
 from neat.reporting import BaseReporter
 
 EVENT_TYPES = ("start", "progress", "generation", "target_check", "checkpoint", "module_done", "done", "error", "cancelled",
-               "evaluate")
+               "evaluate", "seed_weights")
 
 
 class EventLog:
@@ -100,6 +101,10 @@ class JobReporter(BaseReporter):
     def target_checked(self, module: str, generation: int, check: dict, seconds: float = 0.0) -> None:
         """``seconds``: choosing the module's genome and validating it (training time, plotted)."""
         self.log.emit("target_check", module=module, generation=generation, seconds=round(seconds, 3), **check)
+
+    def seed_weights_set(self, module: str, **fields) -> None:
+        """A module's seed connections started from a prior (``TaskSettings.seed_weights``)."""
+        self.log.emit("seed_weights", module=module, **fields)
 
     def checkpoint_written(self, path: str, module: str) -> None:
         self.log.emit("checkpoint", path=path, module=module)

@@ -39,6 +39,7 @@ from ..neat.genome import ControllerError, NeatSettings, make_neat_config
 from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigSpec
 from ..util.jsonio import atomic_write_text, is_int, load_json_file, strict_json_loads
+from ..physics.reach_prior import reach_prior
 from ..physics.tasks import REFERENCE_DOFS, TaskSettings, fitness_max, make_schedule, match_dofs
 from .settings import MAX_SEED, MODULE_NEAT, TRAINING_NEAT, SettingsError, TrainSettings  # noqa: F401 (API)
 from .settings import settings_differences
@@ -112,6 +113,14 @@ def add_seed_connections(evo: Evolution, pairs: Sequence[tuple[int, int]]) -> No
                 c.weight = 0.0
                 c.enabled = True
                 g.connections[key] = c
+
+
+def set_seed_weights(evo: Evolution, weights: dict) -> None:
+    """Every genome of a fresh population: the connection ``key`` gets ``weights[key]`` (it must
+    exist: see add_seed_connections). No random numbers are drawn."""
+    for _, g in evo.genomes():
+        for key, w in weights.items():
+            g.connections[key].weight = w
 
 
 class Trainer:
@@ -205,6 +214,35 @@ class Trainer:
         return neat_for_rig(self.settings.neat_settings(stage), self.layout,
                             earlier=stage is not None and self._in_earlier_pins(stage))
 
+    def new_population(self, stage: str) -> None:
+        """A stage's first population (``self.evolution``): its seed connections added, with the
+        weights its tasks ask for."""
+        s = self.settings
+        self.evolution = Evolution.create(self.stage_config(stage), seed=derive_seed(s.seed, stage, "neat"))
+        if s.seed_connections:
+            allowed = task_inputs(self.layout, s.stage_task(stage))
+            pairs = sorted({p for t in s.stage_seed_tasks(stage) for p in seed_pairs(self.spec, self.layout, t, allowed)},
+                           key=lambda p: (p[1], -p[0]))
+            add_seed_connections(self.evolution, pairs)
+            self._apply_seed_weights(stage, pairs)
+
+    def _apply_seed_weights(self, stage: str, pairs: Sequence[tuple[int, int]]) -> None:
+        """Start a fresh population's seed connections from the kinematic reach prior when a task
+        whose seeds it has asks for it (``TaskSettings.seed_weights``); report its fit."""
+        tasks = [t for t in self.settings.stage_seed_tasks(stage) if t.seed_weights == "kinematic"]
+        if not tasks:
+            return
+        prior = reach_prior(self.cm, tasks[0], self.runner.scale.reach, self.layout.inputs)
+        index = {n: i for i, n in enumerate(self.layout.inputs)}
+        dofs = {n: o for o, n in enumerate(self.spec.dof_names)}
+        keys = {(-(index[i] + 1), dofs[d]): w for (i, d), w in prior.weights.items()}
+        weights = {k: keys[k] for k in pairs if k in keys}
+        set_seed_weights(self.evolution, weights)
+        self.reporter.seed_weights_set(stage, kind="kinematic", connections=len(weights),
+                                       fit_median_m=round(float(np.median(prior.fit_error)), 4),
+                                       fit_max_m=round(float(np.max(prior.fit_error)), 4),
+                                       targets=len(prior.fit_error))
+
     # ------------------------------------------------------------ run
     def run(self) -> Controller:
         s = self.settings
@@ -218,13 +256,7 @@ class Trainer:
             task = s.stage_task(stage)
             fmax = fitness_max(task)
             if self.evolution is None:
-                self.evolution = Evolution.create(self.stage_config(stage), seed=derive_seed(s.seed, stage, "neat"))
-                if s.seed_connections:
-                    allowed = task_inputs(self.layout, task)
-                    pairs = sorted({p for t in s.stage_seed_tasks(stage)
-                                    for p in seed_pairs(self.spec, self.layout, t, allowed)},
-                                   key=lambda p: (p[1], -p[0]))
-                    add_seed_connections(self.evolution, pairs)
+                self.new_population(stage)
             if self.reporter not in self.evolution.reporters.reporters:    # new, or restored from a checkpoint
                 self.evolution.add_reporter(self.reporter)
             fit = self._fitness_function(stage, task)

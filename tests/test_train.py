@@ -590,7 +590,7 @@ def test_a_standing_check_measures_the_modules_before_it_alone_on_its_episodes()
     tr = Trainer(ctl.spec, TrainSettings(seed=5, modules=["posing", "standing"], validation_trials=4), workers=1)
     tr.frozen = [posing]
     figs = tr.check_target("standing", standing)["figures"]
-    seeds = [derive_seed(5, "standing", "validate", i) for i in range(4)]
+    seeds = [derive_seed(5, "standing", "validate_standing", i) for i in range(4)]
     alone = standing_figures(tr.runner, build_network(ctl.layout, [posing], copies=4), standing.task, seeds,
                              pd_baseline=False)["standing_survival"]
     assert figs["below_only_standing_survival"] == alone
@@ -599,3 +599,39 @@ def test_a_standing_check_measures_the_modules_before_it_alone_on_its_episodes()
     tr.runner.run = lambda *a, **k: runs.append(1) or real(*a, **k)
     assert tr.check_target("standing", standing)["figures"] == figs
     assert len(runs) == 1       # only the module itself: PD alone and the modules below are cached
+
+
+def test_reaching_is_checked_for_standing_on_the_episodes_standing_was_checked_on(monkeypatch):
+    """"Reaching must not undo standing" compares like with like: the reaching check's pushed
+    episodes are the standing check's (until 2026-12-17 they were other ones: on a Mixamo-style rig
+    PD alone stood 60 % of the one set and 67.5 % of the other)."""
+    from blender_hierneat.sim.training import trainer as trainer_module
+
+    ctl = Controller.load(f"{ROOT}/blender_hierneat/rigs/humanoid16_controller.json")
+    posing, standing, reaching = ctl.modules
+    tr = Trainer(ctl.spec, TrainSettings(seed=5, validation_trials=3), workers=1)
+    seen = []
+    real = trainer_module.standing_figures
+    monkeypatch.setattr(trainer_module, "standing_figures",
+                        lambda runner, net, task, seeds, **k: seen.append(list(seeds)) or real(runner, net, task, seeds, **k))
+    tr.frozen = [posing]
+    tr.check_target("standing", standing)
+    tr.frozen = [posing, standing]
+    check = tr.check_target("reaching", reaching)
+    assert "standing_survival" in check["figures"]          # the reach part passed, so standing was measured
+    assert seen and all(s == seen[0] for s in seen)
+    assert check["figures"]["below_only_standing_survival"] is not None
+
+
+def test_reaching_on_a_rig_whose_modules_below_stand_less_than_the_target_is_held_to_what_they_do():
+    from blender_hierneat.sim.control.playback import target_met
+
+    figs = {"reach_error_m": 0.005, "reach_error_se_m": 0.001, "reach_falls": 0, "standing_survival": 0.8}
+    assert not target_met("reaching", figs, trials=40, margin_se=1.0)      # below the 90 % target
+    assert target_met("reaching", {**figs, "below_only_standing_survival": 0.825}, trials=40, margin_se=1.0)
+    assert not target_met("reaching", {**figs, "below_only_standing_survival": 0.85}, trials=40, margin_se=1.0)
+    # where they meet the target, the target stays the bar
+    assert not target_met("reaching", {**figs, "standing_survival": 0.875, "below_only_standing_survival": 0.95},
+                          trials=40, margin_se=1.0)
+    assert target_met("reaching", {**figs, "standing_survival": 0.9, "below_only_standing_survival": 0.95},
+                      trials=40, margin_se=1.0)

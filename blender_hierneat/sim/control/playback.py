@@ -96,6 +96,10 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
     (if measured) no worse than the modules before it alone (``below_only_standing_survival``).
     reaching: reach_error_m <= target and reach_falls <= target, and (if measured) the whole
     hierarchy still stands (standing_survival >= target, no margin): reaching must not undo standing.
+    Where the modules below it stand less than the target on the same episodes
+    (``below_only_standing_survival``, with ``trials``), reaching cannot be asked for more than they
+    do: it must stand no worse than they do, less one episode (the one a module that adds nothing
+    there changed, below).
     ``margin_se`` (with ``trials``): a survival must clear its target by that many binomial standard
     errors, sqrt(p (1 - p) / trials), so that a controller judged on a few episodes does not pass
     by luck (1.0 with 40 trials: 38/40 passes 0.9, 37/40 does not); a reach error must be below its
@@ -118,7 +122,11 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
         # "still stands" without the margin: standing's own check cleared it, and a module that adds
         # nothing there still changed one edge episode (seed 1: 38/40 at standing's check, 37/40 on
         # the same episodes; most likely the merged sums' last bits)
-        stands = figures.get("standing_survival", 1.0) >= t["standing_survival"]
+        floor = t["standing_survival"]
+        below = figures.get("below_only_standing_survival")
+        if below is not None and trials:
+            floor = min(floor, below - 1.0 / trials)
+        stands = figures.get("standing_survival", 1.0) >= floor
         return (err is not None and err + spare <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"]
                 and stands)
     raise ValueError(f"no behaviour target for task {task_name!r}")

@@ -356,18 +356,22 @@ class Trainer:
             reach_ok = task.name != "reaching" or target_met(       # the reach part of the target
                 "reaching", {**figures, "standing_survival": 1.0}, targets, trials=n, margin_se=s.target_margin_se)
             if reach_ok:
-                # reaching must not undo standing: on the very episodes the standing module met its
-                # target on (fresh ones would re-draw a survival near 90 % and fail a module that
-                # changed nothing there about half the time); a baseline, on episodes of its own
+                # reaching must not undo standing: on the very episodes the standing module was
+                # checked on (fresh ones would re-draw a survival near 90 % and fail a module that
+                # changed nothing there about half the time); a baseline, on episodes of its own.
+                # (Until 2026-12-17 reaching's were other episodes: a Mixamo-style rig's PD alone
+                # stood 60 % of the standing checks' episodes and 67.5 % of reaching's.)
                 standing = next((m for m in self.frozen if m.task.name == "standing"), None)
                 stand_task = task if task.name == "standing" else (standing.task if standing else s.task("standing"))
-                stand_seeds = [derive_seed(s.seed, standing.name, "validate", i) if standing else
-                               derive_seed(s.seed, stage, "validate_standing", i) for i in range(n)]
+                stand_seeds = [derive_seed(s.seed, standing.name if standing else stage, "validate_standing", i)
+                               for i in range(n)]
                 figures.update(standing_figures(self.runner, net, stand_task, stand_seeds, pd_baseline=False))
                 figures["pd_only_standing_survival"] = self._pd_only_survival(stand_task, stand_seeds)
-                if task.name == "standing" and self.frozen:
-                    # and no worse than the modules before it alone (measured: a retrain's standing
-                    # met 90 % on its check while posing alone stood 98.5 % of 200 unseen episodes)
+                if self.frozen:
+                    # standing: no worse than the modules before it alone (measured: a retrain's
+                    # standing met 90 % on its check while posing alone stood 98.5 % of 200 unseen
+                    # episodes); reaching: what "not undo" is measured against where the modules
+                    # below stand less than the target (playback.target_met)
                     figures["below_only_standing_survival"] = self._below_only_survival(stand_task, stand_seeds)
         met = target_met(task.name, figures, targets, trials=n, margin_se=s.target_margin_se)
         return {"met": bool(met), "figures": figures, "target": target,

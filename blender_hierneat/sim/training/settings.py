@@ -65,8 +65,13 @@ TRAINING_NEAT = {
 # reach phase, the module then adds exactly 0 there, so it cannot undo standing (seed 3: a hidden
 # node's bias alone cost standing 1 of its 40 check episodes). The baseline (one network for every
 # skill) gets TRAINING_NEAT alone, as before: "baseline" is its key here, not its final task's.
+# Reaching, like standing, starts with its seed connections alone (no random ones): since it starts
+# from the kinematic reach prior (physics/reach_prior.py), one random initial connection, reach ->
+# the left hip (-0.17 rad during every reach), kept by its first 5 generations, made the trained
+# module fall at 34 of 100 targets outside the trained range (reach map; 5 of 100 with that one
+# weight set to 0, 6 of 100 for the prior alone, 3 for the module trained from weight 0).
 MODULE_NEAT = {"standing": {"enabled_mutate_rate": 0.01, "initial_connection": "unconnected"},
-               "reaching": {"weight_mutate_rate": 0.1,
+               "reaching": {"weight_mutate_rate": 0.1, "initial_connection": "unconnected",
                             "bias_init_stdev": 0.0, "bias_mutate_rate": 0.0, "bias_replace_rate": 0.0}}
 BASELINE_KEY = "baseline"
 

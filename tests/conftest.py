@@ -7,6 +7,7 @@ if ROOT not in sys.path:
 RIGS = os.path.join(ROOT, "blender_hierneat", "rigs")     # the shipped rigs (inside the package)
 GENERATORS = os.path.join(ROOT, "rigs")                  # the scripts that write them
 DEFAULT_RIG = os.path.join(RIGS, "humanoid16.json")
+PRETRAINED = os.path.join(RIGS, "humanoid16_controller.json")   # the shipped trained controller
 
 _exit_status = {}
 

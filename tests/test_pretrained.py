@@ -4,15 +4,11 @@ Regenerate it with the command in rigs/README.md; these figures are re-measured
 here from scratch (20 trials, seeds not used in training), never copied.
 """
 
-import os
-
 import pytest
 
 from blender_hierneat.sim.control.controller import Controller
 from blender_hierneat.sim.control.playback import DEFAULT_TARGETS, evaluate_controller
-from conftest import RIGS
-
-PRETRAINED = os.path.join(RIGS, "humanoid16_controller.json")
+from conftest import PRETRAINED
 
 
 @pytest.fixture(scope="module")

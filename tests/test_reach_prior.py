@@ -7,7 +7,6 @@ reaching population from them (and from 0 with ``seed_weights: "zero"``).
 """
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -20,9 +19,7 @@ from blender_hierneat.sim.physics.reach_prior import reach_prior
 from blender_hierneat.sim.physics.tasks import RIGHT_ARM_OUTPUTS, TaskSettings, default_task, match_dofs
 from blender_hierneat.sim.training.settings import TrainSettings
 from blender_hierneat.sim.training.trainer import Trainer, seed_pairs
-from conftest import RIGS
-
-PRETRAINED = os.path.join(RIGS, "humanoid16_controller.json")
+from conftest import PRETRAINED
 
 
 @pytest.fixture(scope="module")

@@ -52,7 +52,8 @@ def test_a_reaching_check_that_misses_its_reach_target_skips_the_standing_episod
 
     spec = RigSpec.load(DEFAULT_RIG)
     s = TrainSettings(modules=["posing", "reaching"], population=8, generations={"posing": 1, "reaching": 1},
-                      validation_trials=2, final_candidates=1, final_episodes=1)
+                      validation_trials=2, final_candidates=1, final_episodes=1,
+                      tasks={"reaching": {"seed_weights": "zero"}})    # from the kinematic prior it would reach
     done = []
 
     class Log(EventLog):

@@ -165,13 +165,15 @@ def test_target_pose_follows_roles_and_axes_on_a_rig_named_otherwise():
 def test_on_a_large_rig_posing_scales_its_neat_settings_in_the_earlier_pins():
     """A stage that evolves in the earlier layout's pins (Trainer.stage_config) counts input-output
     pairs there too: its initial-connection fraction is what it was before the inputs added last
-    (the reference humanoid's earlier pairs / this rig's), while reaching counts every input."""
+    (the reference humanoid's earlier pairs / this rig's), while reaching counts every input
+    (given random initial connections: by default it starts with its seed connections alone)."""
     from blender_hierneat.sim.physics.layout import earlier_inputs
     from blender_hierneat.sim.training.trainer import REFERENCE_DOFS, Trainer
     from blender_hierneat.sim.training.settings import TrainSettings
 
     large = rig_variants.large_as_user_rig()
     settings = TrainSettings(modules=["posing", "standing", "reaching"], population=8)
+    settings.module_neat["reaching"]["initial_connection"] = "partial_direct 0.02"
     t = Trainer(large, settings)
     ref = make_layout([f"d{i}" for i in range(REFERENCE_DOFS)])
     got = {}

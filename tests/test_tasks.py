@@ -193,6 +193,7 @@ def test_reaching_reads_only_the_reach_inputs_so_it_adds_nothing_outside_a_reach
     assert task_inputs(layout, base.stage_task(base.stages()[0][0])) == list(layout.inputs)
     # genomes with random initial connections from every kind of input (partial_direct 0.5)
     s = TrainSettings(population=6, neat={"initial_connection": "partial_direct 0.5"})
+    s.module_neat["reaching"]["initial_connection"] = "partial_direct 0.5"     # its default: seeds alone
     evo = Evolution.create(make_neat_config(layout.n_inputs, layout.n_outputs, s.neat_settings("reaching")), 5)
     genomes = [g for _, g in evo.genomes()]
     assert all(any(layout.inputs[-i - 1] not in CONTROL_INPUTS for i, _ in g.connections if i < 0) for g in genomes)

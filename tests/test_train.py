@@ -635,3 +635,9 @@ def test_reaching_on_a_rig_whose_modules_below_stand_less_than_the_target_is_hel
                           trials=40, margin_se=1.0)
     assert target_met("reaching", {**figs, "standing_survival": 0.9, "below_only_standing_survival": 0.95},
                       trials=40, margin_se=1.0)
+    # and its line says so, instead of "0.8 >= 0.9" next to "target met"
+    from blender_hierneat.sim.training.events import target_line
+    ev = {"module": "reaching", "target_met": True, "generations_run": 5,
+          "figures": {**figs, "below_only_standing_survival": 0.825},
+          "target": {"standing_survival": 0.9, "margin_se": 1.0, "reach_error_m": 0.025, "reach_falls": 0}}
+    assert "standing_survival 0.8 >= 0.9 or no worse than the modules before it alone, less one episode" in target_line(ev)

@@ -144,6 +144,10 @@ def target_line(ev: dict) -> str:
             spare = f" {'+' if k == 'standing_survival' else '-'} {target['margin_se']:g} s.e."
         if k not in figs:      # e.g. reaching's standing episodes, skipped while the reach misses
             parts.append(f"{k} not measured (target {op} {v}{spare})")
+        elif (k == "standing_survival" and "reach_error_m" in target
+              and figs.get("below_only_standing_survival", v) < v):
+            # reaching on a rig whose modules below stand under the target (playback.target_met)
+            parts.append(f"{k} {figs[k]} {op} {v} or no worse than the modules before it alone, less one episode")
         else:
             parts.append(f"{k} {figs[k]} {op} {v}{spare}")
     if "standing_survival" in target and "pd_only_standing_survival" in figs:

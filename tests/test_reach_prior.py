@@ -112,3 +112,17 @@ def test_a_task_without_reach_cannot_ask_for_it():
     d["seed_weights"] = "ik"
     with pytest.raises(ValueError, match="seed_weights must be one of zero, kinematic"):
         TaskSettings.from_dict(d)
+
+
+def test_reaching_seeds_that_miss_the_right_arm_start_at_zero_without_a_prior(shipped):
+    """A user's own reaching seeds into other joints: nothing for the prior to set, no event."""
+    s = TrainSettings(tasks={"reaching": {"seed_connections": [[["reach"], ["@legs"]]]}})
+    t = Trainer(shipped.spec, s)
+    events = []
+    t.reporter.seed_weights_set = lambda module, **f: events.append((module, f))
+    t.new_population("reaching")
+    task = s.stage_task("reaching")
+    pairs = seed_pairs(shipped.spec, t.layout, task, task_inputs(t.layout, task))
+    assert pairs and events == []
+    for _, g in t.evolution.genomes():
+        assert all(g.connections[k].weight == 0.0 for k in pairs)

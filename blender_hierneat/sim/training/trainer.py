@@ -40,7 +40,7 @@ from ..neat.serial import genome_from_dict, genome_to_dict
 from ..rig.spec import RigSpec
 from ..util.jsonio import atomic_write_text, is_int, load_json_file, strict_json_loads
 from ..physics.reach_prior import reach_prior
-from ..physics.tasks import REFERENCE_DOFS, TaskSettings, fitness_max, make_schedule, match_dofs
+from ..physics.tasks import REFERENCE_DOFS, RIGHT_ARM_OUTPUTS, TaskSettings, fitness_max, make_schedule, match_dofs
 from .settings import MAX_SEED, MODULE_NEAT, TRAINING_NEAT, SettingsError, TrainSettings  # noqa: F401 (API)
 from .settings import settings_differences
 
@@ -230,8 +230,9 @@ class Trainer:
         """Start a fresh population's seed connections from the kinematic reach prior when a task
         whose seeds it has asks for it (``TaskSettings.seed_weights``); report its fit."""
         tasks = [t for t in self.settings.stage_seed_tasks(stage) if t.seed_weights == "kinematic"]
-        if not tasks:
-            return
+        arm = set(match_dofs(self.spec, RIGHT_ARM_OUTPUTS))
+        if not tasks or not any(self.spec.dof_names[o] in arm for _, o in pairs):
+            return      # (no seed connection into the right arm, e.g. a user's own seeds: nothing to set)
         prior = reach_prior(self.cm, tasks[0], self.runner.scale.reach, self.layout.inputs)
         index = {n: i for i, n in enumerate(self.layout.inputs)}
         dofs = {n: o for o, n in enumerate(self.spec.dof_names)}

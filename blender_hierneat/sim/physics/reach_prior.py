@@ -16,12 +16,14 @@ those connections needs to send the hand to its target from the posture the modu
 3. Least squares: the change of PD targets from the held posture ~ A @ target input + c, the
    ``target:*`` inputs' weights A and the ``reach`` input's weight c (it is 1 during a reach
    phase, the module's bias then). The ``hand_error:*`` inputs get ``feedback`` x the arm's
-   damped pseudo-inverse at the middle of the range (a proportional correction of what the
-   linear map and the dynamics leave); ``hand_error_sum:*`` stays 0.
+   damped pseudo-inverse at the middle of the range and the ``hand_error_sum:*`` inputs
+   ``integral`` x it (a proportional-integral correction of what the linear map and the
+   dynamics leave).
 
-No random numbers are drawn: the same model gives the same weights. The result is also what
-``fit_error`` says: the hand's distance from each grid target when the arm takes the linear
-map's angles (kinematics only), so a rig whose arm the map fits badly shows it.
+No random numbers are drawn: the same model gives the same weights. The result also says how well
+the map fits (``fit_error``): the hand's distance from each grid target when the arm's angles
+change by the map's PD-target change (kinematics only, gravity's offsets not subtracted), so a rig
+whose arm the map fits badly shows it.
 """
 
 from __future__ import annotations
@@ -145,7 +147,7 @@ def reach_prior(cm: CompiledModel, task: TaskSettings, reach_scale: float, input
 
     fit = []
     for t, x in zip(world, X):
-        place(np.clip(held + x @ coef, lo, hi))       # kinematics: the angles, not the PD targets
+        place(np.clip(held + x @ coef, lo, hi))       # kinematics only (see the module doc)
         fit.append(np.linalg.norm(t - d.site_xpos[site]))
 
     # feedback: the damped pseudo-inverse at the middle of the range, per unit of hand_error input

@@ -28,14 +28,13 @@ whose arm the map fits badly shows it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .layout import HAND_ERROR_SCALE, HAND_ERROR_SUM_SCALE, TARGET_SCALE
 from .mjcf import CompiledModel
-from .tasks import RIGHT_ARM_OUTPUTS, ReachSettings, TaskSettings, match_dofs, resolve_target_pose
+from .tasks import RIGHT_ARM_OUTPUTS, ReachSettings, TaskSettings, match_dofs, reach_offset, resolve_target_pose
 
 GRID = (3, 5, 5)           # distance x azimuth x elevation samples of the reach range
 IK_ITERATIONS = 200
@@ -58,22 +57,12 @@ class ReachPrior:
     fit_error: np.ndarray       # (grid targets,) m, kinematics only
     held_error: np.ndarray      # (grid targets,) m, the hand left in the held posture
 
-    def summary(self) -> str:
-        return (f"kinematic reach prior: linear map {np.median(self.fit_error) * 100:.1f} cm median, "
-                f"{np.max(self.fit_error) * 100:.1f} cm worst over {len(self.fit_error)} targets "
-                f"(held posture {np.median(self.held_error) * 100:.0f} cm)")
-
 
 def _grid(r: ReachSettings, scale: float) -> np.ndarray:
-    """Targets relative to the shoulder in the heading frame (as tasks.sample_reach_target)."""
-    out = []
+    """Targets relative to the shoulder in the heading frame over the reach range (GRID samples)."""
     nd, na, ne = GRID
-    for d in np.linspace(r.distance_min, r.distance_max, nd):
-        for a in np.linspace(*r.azimuth_deg, na):
-            for e in np.linspace(*r.elevation_deg, ne):
-                az, el = math.radians(a), math.radians(e)
-                out.append([d * math.cos(el) * math.sin(az), -d * math.cos(el) * math.cos(az), d * math.sin(el)])
-    return np.array(out) * scale
+    return np.array([reach_offset(d, a, e) for d in np.linspace(r.distance_min, r.distance_max, nd)
+                     for a in np.linspace(*r.azimuth_deg, na) for e in np.linspace(*r.elevation_deg, ne)]) * scale
 
 
 def reach_prior(cm: CompiledModel, task: TaskSettings, reach_scale: float, input_names, feedback: float = FEEDBACK,

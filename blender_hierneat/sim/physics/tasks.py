@@ -492,13 +492,20 @@ def sample_push_list(rng: np.random.Generator, p: PushSettings, seconds: float, 
     return pushes
 
 
+def reach_offset(distance: float, azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    """A target relative to the right shoulder (heading frame) at a distance, azimuth and elevation."""
+    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
+    # forward is -y; positive azimuth turns towards the body's centre (+x for the right arm)
+    return np.array([distance * math.cos(el) * math.sin(az), -distance * math.cos(el) * math.cos(az),
+                     distance * math.sin(el)])
+
+
 def sample_reach_target(rng: np.random.Generator, r: ReachSettings) -> np.ndarray:
     """A target relative to the right shoulder, in front of the character (heading frame)."""
     d = rng.uniform(r.distance_min, r.distance_max)
-    az = math.radians(rng.uniform(*r.azimuth_deg))
-    el = math.radians(rng.uniform(*r.elevation_deg))
-    # forward is -y; positive azimuth turns towards the body's centre (+x for the right arm)
-    return np.array([d * math.cos(el) * math.sin(az), -d * math.cos(el) * math.cos(az), d * math.sin(el)])
+    az = rng.uniform(*r.azimuth_deg)
+    el = rng.uniform(*r.elevation_deg)
+    return reach_offset(d, az, el)
 
 
 def make_schedule(task: TaskSettings, control_hz: float, seed: int, *, seconds: Optional[float] = None,

@@ -174,8 +174,37 @@ class BatchedNet:
 
 
 def _extract(genome, n_module_inputs, n_outputs, where):
-    """Enabled connections sorted by key and hidden-node attributes of one module."""
-    conns = []
+    """Enabled connections sorted by key and hidden-node attributes of one module.
+
+    The connections are checked in bulk (sets of sources and targets); only a genome that fails
+    goes through :func:`_first_bad_connection`, which names its first bad connection in key order."""
+    nodes = genome.nodes
+    items = sorted([(k, cg.weight) for k, cg in genome.connections.items() if cg.enabled])
+    weights = [float(w) for _, w in items]
+    ins = {k[0] for k, _ in items}
+    outs = {k[1] for k, _ in items}
+    if not (all(map(math.isfinite, weights))
+            and all(o >= 0 and (o < n_outputs or o in nodes) for o in outs)
+            and all(-i <= n_module_inputs if i < 0 else (i >= n_outputs and i in nodes) for i in ins)):
+        _first_bad_connection(genome, n_module_inputs, n_outputs, where)
+    conns = [(k[0], k[1], w) for (k, _), w in zip(items, weights)]
+    hidden = {}
+    for k, ng in nodes.items():
+        if k < n_outputs:
+            continue
+        if ng.aggregation != "sum":
+            raise ControllerError(f"{where} node {k}: unsupported aggregation {ng.aggregation!r}")
+        if ng.activation not in ACTIVATIONS:
+            raise ControllerError(f"{where} node {k}: unknown activation {ng.activation!r}")
+        bias, resp = float(ng.bias), float(ng.response)
+        if not (math.isfinite(bias) and math.isfinite(resp)):
+            raise ControllerError(f"{where} node {k}: bias/response not finite")
+        hidden[k] = (bias, resp, ng.activation)
+    return conns, hidden
+
+
+def _first_bad_connection(genome, n_module_inputs, n_outputs, where):
+    """Raise ControllerError for the first (in key order) enabled connection of genome that is bad."""
     for key in sorted(genome.connections):
         cg = genome.connections[key]
         if not cg.enabled:
@@ -196,20 +225,7 @@ def _extract(genome, n_module_inputs, n_outputs, where):
             raise ControllerError(f"{where} connection {i}->{o}: connection out of output node")
         elif i not in genome.nodes:
             raise ControllerError(f"{where} connection {i}->{o}: dangling, no node {i}")
-        conns.append((i, o, w))
-    hidden = {}
-    for k, ng in genome.nodes.items():
-        if k < n_outputs:
-            continue
-        if ng.aggregation != "sum":
-            raise ControllerError(f"{where} node {k}: unsupported aggregation {ng.aggregation!r}")
-        if ng.activation not in ACTIVATIONS:
-            raise ControllerError(f"{where} node {k}: unknown activation {ng.activation!r}")
-        bias, resp = float(ng.bias), float(ng.response)
-        if not (math.isfinite(bias) and math.isfinite(resp)):
-            raise ControllerError(f"{where} node {k}: bias/response not finite")
-        hidden[k] = (bias, resp, ng.activation)
-    return conns, hidden
+    raise AssertionError(f"{where}: the bulk check found a bad connection that the first_bad loop did not")
 
 
 class _Plan:
@@ -315,56 +331,79 @@ class _Merger:
         return [pre, self._plan(pairs[-1:], base + pre.n_hidden, b)] if enabled[-1] else [pre]
 
     def _module_part(self, genome, m):
-        """Cached [(dst, src, w)] and hidden attrs of module m (ids (module, key))."""
+        """Cached incoming connections {dst: ([src], [w])} (in key order), hidden attrs (ids (module,
+        key)) and whether any source is a hidden node, of module m."""
         hit = self._parts.get((id(genome), m))
         if hit is None:
             n_inputs, n_outputs, exposed = self.n_inputs, self.n_outputs, self.exposed
             conns, hidden = _extract(genome, n_inputs + len(exposed[m]), n_outputs,
                                      f"module {m} genome {genome.key}")
-            edges = []
-            for i, o, w in conns:
+            source = {}
+            for i in {c[0] for c in conns}:
                 if i < 0:
                     j = -i - 1
                     if j < n_inputs:
-                        src = j
+                        source[i] = j
                     else:
                         sm, skey = exposed[m][j - n_inputs]
-                        src = (sm, skey) if self.enabled[sm] else self.zero
+                        source[i] = (sm, skey) if self.enabled[sm] else self.zero
                 else:
-                    src = (m, i)
-                edges.append((o if o < n_outputs else (m, o), src, w))
+                    source[i] = (m, i)
+            incoming = {}
+            for i, o, w in conns:
+                fan = incoming.get(o)
+                if fan is None:
+                    fan = incoming[o] = ([], [])
+                fan[0].append(source[i])
+                fan[1].append(w)
+            if any(o >= n_outputs for o in incoming):
+                incoming = {(o if o < n_outputs else (m, o)): fan for o, fan in incoming.items()}
+            from_hidden = any(isinstance(src, tuple) for src in source.values())
             hit = self._parts[(id(genome), m)] = (
-                edges, {(m, k): v for k, v in hidden.items()}, genome)  # genome: keeps id alive
+                incoming, {(m, k): v for k, v in hidden.items()}, from_hidden, genome)  # genome: keeps id alive
         return hit
 
     def _plan(self, pairs, slot_base, b) -> _Plan:
         """The pruned, slotted network of modules ``pairs`` [(m, genome)] of individual b,
         hidden slots from ``slot_base``."""
-        incoming, attrs = {}, {}
-        for m, genome in pairs:
-            edges, hidden, _ = self._module_part(genome, m)
-            attrs.update(hidden)
-            for dst, src, w in edges:
-                incoming.setdefault(dst, []).append((src, w))
-        need = self._needed(incoming, attrs, b)
+        if len(pairs) == 1:
+            incoming, attrs, from_hidden, _ = self._module_part(pairs[0][1], pairs[0][0])
+        else:
+            incoming, attrs, from_hidden = {}, {}, False
+            for m, genome in pairs:
+                part, hidden, part_from_hidden, _ = self._module_part(genome, m)
+                attrs.update(hidden)
+                from_hidden = from_hidden or part_from_hidden
+                for dst, (srcs, ws) in part.items():
+                    fan = incoming.get(dst)
+                    if fan is None:
+                        incoming[dst] = (list(srcs), list(ws))
+                    else:
+                        fan[0].extend(srcs)
+                        fan[1].extend(ws)
+        need = self._needed(incoming, attrs, b) if from_hidden else set()
         depth = _depths(need, incoming, b)
         order = sorted(need, key=lambda h: (depth[h], h))
         slot = {h: slot_base + i for i, h in enumerate(order)}
 
         def arrays(fan):
-            return (np.array([slot[s] if isinstance(s, tuple) else s for s, _ in fan], dtype=np.intp),
-                    np.array([w for _, w in fan], dtype=np.float64))
+            srcs, ws = fan
+            if from_hidden:
+                srcs = [slot[s] if isinstance(s, tuple) else s for s in srcs]
+            return np.array(srcs, dtype=np.intp), np.array(ws, dtype=np.float64)
 
-        hidden = [(depth[h], slot[h]) + arrays(incoming.get(h, ())) + attrs[h] for h in order]
+        empty = ((), ())
+        hidden = [(depth[h], slot[h]) + arrays(incoming.get(h, empty)) + attrs[h] for h in order]
         out = {o: arrays(incoming[o]) for o in range(self.n_outputs) if o in incoming}
         n_conns = sum(len(r[2]) for r in hidden) + sum(len(v[0]) for v in out.values())
         return _Plan(hidden, out, len(order), n_conns)
 
     def _needed(self, incoming, attrs, b) -> set:
         """The hidden nodes on a path to an output; ControllerError for one that does not exist."""
+        empty = ((), ())
         need, stack = set(), [o for o in range(self.n_outputs) if o in incoming]
         while stack:
-            for src, _ in incoming.get(stack.pop(), ()):
+            for src in incoming.get(stack.pop(), empty)[0]:
                 if isinstance(src, tuple) and src not in need:
                     if src not in attrs:
                         raise ControllerError(f"individual {b}: exposed/hidden node "
@@ -375,27 +414,28 @@ class _Merger:
 
 
 def _depths(nodes, incoming, b):
-    """Longest-path depth (inputs 0) of each hidden node; ControllerError on a cycle."""
-    depth = {}
+    """Longest-path depth (inputs 0) of each hidden node; ControllerError on a cycle.
+    incoming: {node: ([src], [w])}."""
+    depth, empty = {}, ((), ())
     for root in nodes:
         if root in depth:
             continue
-        stack, on_path = [(root, iter(incoming.get(root, ())))], {root}
+        stack, on_path = [(root, iter(incoming.get(root, empty)[0]))], {root}
         while stack:
             node, it = stack[-1]
             advanced = False
-            for src, _ in it:
+            for src in it:
                 if isinstance(src, tuple) and src not in depth:
                     if src in on_path:
                         raise ControllerError(f"individual {b}: cycle through hidden node "
                                               f"{src[1]} of module {src[0]}")
                     on_path.add(src)
-                    stack.append((src, iter(incoming.get(src, ()))))
+                    stack.append((src, iter(incoming.get(src, empty)[0])))
                     advanced = True
                     break
             if not advanced:
                 stack.pop()
                 on_path.discard(node)
-                depth[node] = 1 + max((depth[s] for s, _ in incoming.get(node, ())
+                depth[node] = 1 + max((depth[s] for s in incoming.get(node, empty)[0]
                                        if isinstance(s, tuple)), default=0)
     return depth

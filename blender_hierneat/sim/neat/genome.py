@@ -603,33 +603,56 @@ class FastGenome(DefaultGenome):
         check = config.feed_forward and not fit_acyclic
         succ = {}
         child = self.connections
+        fit_get, other_get, rnd, new = fit_by_inn.get, other_by_inn.get, random, object.__new__
         # The same set expression as stock (sets built the same way from the same keys), so the
         # (hash-defined) iteration order and hence the sequence of random draws is identical.
+        # FastConnectionGene.copy / .crossover, inlined (the same draws and values).
         for inn in fit_inns | other_inns:
-            cg1 = fit_by_inn.get(inn)
+            cg1 = fit_get(inn)
             if cg1 is None:
                 continue  # genes of the less fit parent only are never inherited
-            cg2 = other_by_inn.get(inn)
+            cg2 = other_get(inn)
+            key = cg1.key
+            gene = new(type(cg1))
+            gene.key = key
+            gene.innovation = cg1.innovation
             if cg2 is None:
-                gene = cg1.copy()
-            elif cg1.key != cg2.key:
+                gene.weight, gene.enabled = cg1.weight, cg1.enabled
+            elif cg2.key != key:
                 warnings.warn(
                     f"Innovation number collision: innovation {inn} assigned to both "
-                    f"{cg1.key} and {cg2.key}. Treating as disjoint genes.", RuntimeWarning)
-                gene = cg1.copy()
+                    f"{key} and {cg2.key}. Treating as disjoint genes.", RuntimeWarning)
+                gene.weight, gene.enabled = cg1.weight, cg1.enabled
             else:
-                gene = cg1.crossover(cg2)
+                gene.weight = cg1.weight if rnd() > 0.5 else cg2.weight
+                e1, e2 = cg1.enabled, cg2.enabled
+                gene.enabled = e1 if rnd() > 0.5 else e2
+                if not (e1 and e2) and rnd() < 0.75:
+                    gene.enabled = False
             if check:
-                i, o = gene.key
+                i, o = key
                 if _reaches(succ, o, i):
                     continue
                 succ.setdefault(i, []).append(o)
-            child[gene.key] = gene
+            child[key] = gene
 
+        # FastNodeGene.copy / .crossover, inlined
         nodes, theirs = self.nodes, other.nodes
         for key, ng1 in fit.nodes.items():
             ng2 = theirs.get(key)
-            nodes[key] = ng1.copy() if ng2 is None else ng1.crossover(ng2)
+            ng = new(type(ng1))
+            ng.key = key
+            if ng2 is None:
+                ng.bias, ng.response = ng1.bias, ng1.response
+                ng.activation, ng.aggregation = ng1.activation, ng1.aggregation
+                ng.time_constant = ng1.time_constant
+            else:
+                ng.bias = ng1.bias if rnd() > 0.5 else ng2.bias
+                ng.response = ng1.response if rnd() > 0.5 else ng2.response
+                ng.activation = ng1.activation if rnd() > 0.5 else ng2.activation
+                ng.aggregation = ng1.aggregation if rnd() > 0.5 else ng2.aggregation
+                ng.time_constant = ng1.time_constant if rnd() > 0.5 else ng2.time_constant
+            nodes[key] = ng
 
 
 def _parent_view(genome, config):

@@ -66,11 +66,13 @@ def raw_rollout_rate(trainer: Trainer, nbatch: int = 64, seconds: float = 4.0) -
 
 
 def train_one(spec: RigSpec, seed: int, *, workers: int = 0, settings: Optional[TrainSettings] = None,
-              events_path: Optional[str] = None, controller_path: Optional[str] = None) -> dict:
-    """Train the default hierarchy with ``seed``; per-module wall time, simulated seconds, targets."""
+              events_path: Optional[str] = None, controller_path: Optional[str] = None,
+              trainer_type: type = Trainer) -> dict:
+    """Train the default hierarchy with ``seed``; per-module wall time, simulated seconds, targets.
+    ``trainer_type``: a Trainer subclass (a benchmark's variant of training, e.g. a push curriculum)."""
     s = TrainSettings.from_dict({**(settings or TrainSettings()).to_dict(), "seed": seed})
     clock = _ModuleClock(events_path)
-    trainer = Trainer(spec, s, workers=workers, events=clock)
+    trainer = trainer_type(spec, s, workers=workers, events=clock)
     clock.trainer = trainer
     load0 = os.getloadavg()[0]
     t0 = time.monotonic()

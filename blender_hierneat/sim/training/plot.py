@@ -72,15 +72,16 @@ def plot_runs(event_files: Sequence[str], out_png: str, title: str = "Evolutiona
                 ax.text(bd[b], 1.01, bd[2], color=c, fontsize=7, rotation=90, va="bottom")
     axes[0].set_xlabel("generation (all modules)")
     axes[1].set_xlabel("training time (s, sum of generation and target-check times)")
-    axes[0].set_ylabel("best fitness / perfect fitness of the module's task")
+    axes[0].set_ylabel("fitness / the task's perfect fitness")
     axes[0].set_ylim(0, 1.1)
-    axes[0].legend(fontsize=8, loc="lower right")
-    fig.suptitle(title)
+    # the legend in one row between the title and the panels, where no curve can run under it
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.suptitle(title, y=0.995)
+    fig.legend(handles, labels, fontsize=8, loc="upper center", ncol=max(len(labels), 1),
+               bbox_to_anchor=(0.5, 0.945), frameon=False)
     if note:
         fig.text(0.01, 0.01, "\n".join(textwrap.wrap(note, 150)), fontsize=8, va="bottom")
-        fig.tight_layout(rect=(0, 0.09, 1, 1))
-    else:
-        fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.11 if note else 0, 1, 0.90))
     return save_figure(fig, out_png, dpi=110)
 
 

@@ -178,16 +178,16 @@ def _extract(genome, n_module_inputs, n_outputs, where):
 
     The connections are checked in bulk (sets of sources and targets); only a genome that fails
     goes through :func:`_first_bad_connection`, which names its first bad connection in key order."""
-    nodes = genome.nodes
-    items = sorted([(k, cg.weight) for k, cg in genome.connections.items() if cg.enabled])
-    weights = [float(w) for _, w in items]
-    ins = {k[0] for k, _ in items}
-    outs = {k[1] for k, _ in items}
+    nodes, connections = genome.nodes, genome.connections
+    keys = sorted([k for k, cg in connections.items() if cg.enabled])   # (sorting (key, w) pairs: 2x slower)
+    weights = [float(connections[k].weight) for k in keys]
+    ins = {k[0] for k in keys}
+    outs = {k[1] for k in keys}
     if not (all(map(math.isfinite, weights))
             and all(o >= 0 and (o < n_outputs or o in nodes) for o in outs)
             and all(-i <= n_module_inputs if i < 0 else (i >= n_outputs and i in nodes) for i in ins)):
         _first_bad_connection(genome, n_module_inputs, n_outputs, where)
-    conns = [(k[0], k[1], w) for (k, _), w in zip(items, weights)]
+    conns = [(k[0], k[1], w) for k, w in zip(keys, weights)]
     hidden = {}
     for k, ng in nodes.items():
         if k < n_outputs:

@@ -19,7 +19,6 @@ with the load average) and the medians; ``--json`` writes every figure.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys

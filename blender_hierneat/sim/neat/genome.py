@@ -359,7 +359,8 @@ def _reaches(succ: dict, start, goal) -> bool:
 # --------------------------------------------------------------------------- genes
 
 class FastConnectionGene(DefaultConnectionGene):
-    """DefaultConnectionGene with the same mutate/crossover/copy results, less overhead.
+    """DefaultConnectionGene with the same mutate results, less overhead (copy and crossover are
+    neat's own; FastGenome.configure_crossover does both itself, with the same draws and values).
 
     Same attributes (weight: float, enabled: bool), same calls to random() and
     gauss() in the same order as neat 2.0.0's generic attribute code.
@@ -378,27 +379,6 @@ class FastConnectionGene(DefaultConnectionGene):
                                              else config.enabled_rate_to_true_add)
         if rate > 0 and random() < rate:
             self.enabled = random() < 0.5
-
-    def copy(self):
-        new = object.__new__(type(self))
-        new.key = self.key
-        new.innovation = self.innovation
-        new.weight = self.weight
-        new.enabled = self.enabled
-        return new
-
-    def crossover(self, gene2):
-        if self.key != gene2.key or self.innovation != gene2.innovation:
-            raise AssertionError(f"crossover of different genes {self} and {gene2}")
-        new = object.__new__(type(self))
-        new.key = self.key
-        new.innovation = self.innovation
-        new.weight = self.weight if random() > 0.5 else gene2.weight
-        new.enabled = self.enabled if random() > 0.5 else gene2.enabled
-        if not self.enabled or not gene2.enabled:
-            if random() < 0.75:
-                new.enabled = False
-        return new
 
 
 def mutate_nodes(nodes, config) -> None:
@@ -442,7 +422,8 @@ def mutate_nodes(nodes, config) -> None:
 
 
 class FastNodeGene(DefaultNodeGene):
-    """DefaultNodeGene with the same mutate/crossover/copy/distance results, less overhead.
+    """DefaultNodeGene with the same mutate/distance results, less overhead (copy and crossover are
+    neat's own; FastGenome.configure_crossover does both itself, with the same draws and values).
 
     Same attributes (bias, response: float; activation, aggregation: str; time_constant:
     float), same calls to random(), gauss() and choice() in the same order as neat 2.0.0's
@@ -458,26 +439,6 @@ class FastNodeGene(DefaultNodeGene):
 
     def mutate(self, config):
         mutate_nodes((self,), config)
-
-    def copy(self):
-        new = object.__new__(type(self))
-        new.key = self.key
-        new.bias, new.response = self.bias, self.response
-        new.activation, new.aggregation = self.activation, self.aggregation
-        new.time_constant = self.time_constant
-        return new
-
-    def crossover(self, gene2):
-        if self.key != gene2.key:
-            raise AssertionError(f"crossover of different genes {self} and {gene2}")
-        new = object.__new__(type(self))
-        new.key = self.key
-        new.bias = self.bias if random() > 0.5 else gene2.bias
-        new.response = self.response if random() > 0.5 else gene2.response
-        new.activation = self.activation if random() > 0.5 else gene2.activation
-        new.aggregation = self.aggregation if random() > 0.5 else gene2.aggregation
-        new.time_constant = self.time_constant if random() > 0.5 else gene2.time_constant
-        return new
 
     def distance(self, other, config):
         d = abs(self.bias - other.bias) + abs(self.response - other.response)
@@ -606,7 +567,7 @@ class FastGenome(DefaultGenome):
         fit_get, other_get, rnd, new = fit_by_inn.get, other_by_inn.get, random, object.__new__
         # The same set expression as stock (sets built the same way from the same keys), so the
         # (hash-defined) iteration order and hence the sequence of random draws is identical.
-        # FastConnectionGene.copy / .crossover, inlined (the same draws and values).
+        # neat's BaseGene.copy / .crossover of each gene, written out (the same draws and values).
         for inn in fit_inns | other_inns:
             cg1 = fit_get(inn)
             if cg1 is None:
@@ -636,7 +597,7 @@ class FastGenome(DefaultGenome):
                 succ.setdefault(i, []).append(o)
             child[key] = gene
 
-        # FastNodeGene.copy / .crossover, inlined
+        # the same for the node genes
         nodes, theirs = self.nodes, other.nodes
         for key, ng1 in fit.nodes.items():
             ng2 = theirs.get(key)

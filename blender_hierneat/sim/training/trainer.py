@@ -230,8 +230,10 @@ class Trainer:
         """Start a fresh population's seed connections from the kinematic reach prior when a task
         whose seeds it has asks for it (``TaskSettings.seed_weights``); report its fit."""
         tasks = [t for t in self.settings.stage_seed_tasks(stage) if t.seed_weights == "kinematic"]
+        if not tasks:
+            return
         arm = set(match_dofs(self.spec, RIGHT_ARM_OUTPUTS))
-        if not tasks or not any(self.spec.dof_names[o] in arm for _, o in pairs):
+        if not any(self.spec.dof_names[o] in arm for _, o in pairs):
             return      # (no seed connection into the right arm, e.g. a user's own seeds: nothing to set)
         prior = reach_prior(self.cm, tasks[0], self.runner.scale.reach, self.layout.inputs)
         index = {n: i for i, n in enumerate(self.layout.inputs)}

@@ -641,3 +641,14 @@ def test_reaching_on_a_rig_whose_modules_below_stand_less_than_the_target_is_hel
           "figures": {**figs, "below_only_standing_survival": 0.825},
           "target": {"standing_survival": 0.9, "margin_se": 1.0, "reach_error_m": 0.025, "reach_falls": 0}}
     assert "standing_survival 0.8 >= 0.9 or no worse than the modules before it alone, less one episode" in target_line(ev)
+    # with the trials in the event (since 2026-12-17), the line names the floor itself ...
+    ev["target"]["trials"] = 40
+    assert "standing_survival 0.8 >= 0.8 (no worse than the modules before it alone, less one episode)" \
+        in target_line(ev)
+    # ... also where the modules below stand just above the target, 90 % to 92.5 %: 0.875, not ">= 0.9"
+    ev["figures"].update(standing_survival=0.875, below_only_standing_survival=0.9)
+    assert target_met("reaching", ev["figures"], trials=40, margin_se=1.0)
+    assert "standing_survival 0.875 >= 0.875 (no worse than" in target_line(ev)
+    # and where they stand well above it, the target is the bar, worded plainly
+    ev["figures"].update(standing_survival=0.9, below_only_standing_survival=0.975)
+    assert "standing_survival 0.9 >= 0.9," in target_line(ev) and "no worse than" not in target_line(ev)

@@ -122,14 +122,20 @@ def target_met(task_name: str, figures: dict, targets: Optional[dict] = None, *,
         # "still stands" without the margin: standing's own check cleared it, and a module that adds
         # nothing there still changed one edge episode (seed 1: 38/40 at standing's check, 37/40 on
         # the same episodes; most likely the merged sums' last bits)
-        floor = t["standing_survival"]
-        below = figures.get("below_only_standing_survival")
-        if below is not None and trials:
-            floor = min(floor, below - 1.0 / trials)
+        floor = reaching_standing_floor(t["standing_survival"], figures.get("below_only_standing_survival"), trials)
         stands = figures.get("standing_survival", 1.0) >= floor
         return (err is not None and err + spare <= t["reach_error_m"] and figures["reach_falls"] <= t["reach_falls"]
                 and stands)
     raise ValueError(f"no behaviour target for task {task_name!r}")
+
+
+def reaching_standing_floor(target: float, below: Optional[float], trials: Optional[int]) -> float:
+    """The survival reaching must keep ("must not undo standing"): the target, or where the modules
+    below it stand less than the target plus one episode on the same ``trials`` episodes, what they
+    stand less one episode (see :func:`target_met`)."""
+    if below is None or not trials:
+        return target
+    return min(target, below - 1.0 / trials)
 
 
 def target_rank(task_name: str, figures: dict, targets: Optional[dict] = None) -> tuple:

@@ -4,8 +4,9 @@ Types: start, generation (module, generation, best, mean, species, evaluations,
 seconds, elapsed), target_check (module, generation, met, figures, target,
 generations_run, and choice "adds nothing" for the check of the module with every weight 0
 at a cap whose target was missed), checkpoint (path), module_done (module, best, generations_run and,
-when targets are checked, target_met, target, figures, and kept when a missed target shipped
-an earlier check's choice or a module that adds nothing), seed_weights (module, kind
+when targets are checked, target_met, target (the bars; for survival also margin_se and trials),
+figures, and kept when a missed target shipped an earlier check's choice or a module that adds
+nothing), seed_weights (module, kind
 "kinematic", connections set, and the reach prior's fit: fit_median_m, fit_max_m, targets),
 done (controller), error (message), cancelled.
 """
@@ -131,10 +132,12 @@ class JobReporter(BaseReporter):
 
 def target_line(ev: dict) -> str:
     """One line for a module_done event: "standing: target met at generation 17 (standing_survival 0.95 >= 0.9)"."""
+    from ..control.playback import reaching_standing_floor
+
     figs, target = ev.get("figures") or {}, ev.get("target") or {}
     parts = []
     for k, v in target.items():
-        if k == "margin_se":
+        if k in ("margin_se", "trials"):
             continue
         op = ">=" if k == "standing_survival" else "<="
         spare = ""
@@ -144,9 +147,14 @@ def target_line(ev: dict) -> str:
             spare = f" {'+' if k == 'standing_survival' else '-'} {target['margin_se']:g} s.e."
         if k not in figs:      # e.g. reaching's standing episodes, skipped while the reach misses
             parts.append(f"{k} not measured (target {op} {v}{spare})")
+        elif k == "standing_survival" and "reach_error_m" in target and "trials" in target:
+            # reaching, where the modules below stand under the target plus one episode (playback.target_met)
+            floor = reaching_standing_floor(v, figs.get("below_only_standing_survival"), target["trials"])
+            parts.append(f"{k} {figs[k]} {op} {floor:g}" + ("" if floor == v else
+                         " (no worse than the modules before it alone, less one episode)"))
         elif (k == "standing_survival" and "reach_error_m" in target
               and figs.get("below_only_standing_survival", v) < v):
-            # reaching on a rig whose modules below stand under the target (playback.target_met)
+            # the same, from an event written before events carried the trials: the floor is not known
             parts.append(f"{k} {figs[k]} {op} {v} or no worse than the modules before it alone, less one episode")
         else:
             parts.append(f"{k} {figs[k]} {op} {v}{spare}")

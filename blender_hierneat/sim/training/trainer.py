@@ -352,7 +352,8 @@ class Trainer:
             # Reaching is measured first; while it misses, the standing episodes are not run (they
             # cannot make the target met; measured: they were 40 % of a reaching check)
             figures = {}
-            target = {"standing_survival": targets["standing_survival"], "margin_se": s.target_margin_se}
+            target = {"standing_survival": targets["standing_survival"], "margin_se": s.target_margin_se,
+                      "trials": n}
             if task.name == "reaching":
                 figures.update(reaching_figures(self.runner, net, task, seeds))
                 target.update(reach_error_m=targets["reach_error_m"], reach_falls=targets["reach_falls"])

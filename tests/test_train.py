@@ -249,6 +249,11 @@ def test_a_module_that_does_worse_than_none_ships_adding_nothing(spec, tmp_path)
     from blender_hierneat.sim.training.events import target_line
 
     assert "it ships adding nothing" in target_line(done)
+    # the event carries the check's trials (its line words reaching's floor from them); the
+    # controller's stored checks do not, so a controller's bytes do not depend on the event's wording
+    assert done["target"]["trials"] == t.settings.validation_trials
+    assert all("trials" not in row["target_check"]["target"] for m in ctl.modules for row in m.history
+               if "target_check" in row)
     x = np.random.default_rng(0).normal(size=(3, ctl.layout.n_inputs))
     on = build_network(ctl.layout, ctl.modules, copies=3).activate(x)
     off = build_network(ctl.layout, ctl.modules, enabled=[True, False], copies=3).activate(x)

@@ -296,7 +296,10 @@ class Trainer:
             done = {"module": stage, "best": best.history[-1]["best"] if best.history else None,
                     "validation": best.history and best.history[-1].get("validation"), "generations_run": gen}
             if check is not None:
-                done.update(target_met=check["met"], target=check["target"], figures=check["figures"])
+                target = check["target"]
+                if "standing_survival" in target:      # the event's line words the floor (events.target_line);
+                    target = {**target, "trials": s.validation_trials}   # (not in the controller's stored check)
+                done.update(target_met=check["met"], target=target, figures=check["figures"])
                 if best.history and "kept" in best.history[-1]:
                     done["kept"] = best.history[-1]["kept"]
             self.reporter.module_done(**done)
@@ -352,8 +355,7 @@ class Trainer:
             # Reaching is measured first; while it misses, the standing episodes are not run (they
             # cannot make the target met; measured: they were 40 % of a reaching check)
             figures = {}
-            target = {"standing_survival": targets["standing_survival"], "margin_se": s.target_margin_se,
-                      "trials": n}
+            target = {"standing_survival": targets["standing_survival"], "margin_se": s.target_margin_se}
             if task.name == "reaching":
                 figures.update(reaching_figures(self.runner, net, task, seeds))
                 target.update(reach_error_m=targets["reach_error_m"], reach_falls=targets["reach_falls"])

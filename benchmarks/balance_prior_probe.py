@@ -18,6 +18,13 @@ CONTROLLER: a trained controller of the rig (its posing module is used, frozen; 
 is ignored). Prints the posing module's survival alone (and PD alone) and then, for each kp and
 kd, the survival with the prior on the same ``--trials`` pushed 10 s episodes (seeds 12346 +
 1000 i, the README's "Any character" episodes) and how the failed ones failed.
+
+    .venv/bin/python benchmarks/balance_prior_probe.py --train 1,2,3 [--rig RIG] [--kp 0.25] [--kd 0.3]
+
+trains the default hierarchy like ``bench-train`` (default settings), except that standing's
+first population starts from the prior (the first --kp and --kd; G measured under the posing
+module just trained, the rig's legs and trunk without the toes), and prints per seed the
+generations and simulated seconds to each module's target.
 """
 from __future__ import annotations
 
@@ -46,31 +53,14 @@ def floats(text: str) -> list[float]:
     return [float(v) for v in text.split(",")]
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("controller")
-    ap.add_argument("--trials", type=int, default=40)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--dofs", default="@legs,@trunk,!@toes", help="DoF patterns the prior drives")
-    ap.add_argument("--kp", type=floats, default=floats("0.25,0.5,1,2"))
-    ap.add_argument("--kd", type=floats, default=floats("0,0.1,0.3"))
-    ap.add_argument("--horizon", type=float, default=0.2, help="seconds over which G is measured")
-    a = ap.parse_args(argv)
-
-    with open(a.controller) as fh:
-        ctl = Controller.from_dict(json.load(fh))
-    spec, layout = ctl.spec, ctl.layout
-    cm = compile_model(spec, ctl.sim)
+def measure_g(cm, layout, runner, posing, cols, horizon: float) -> np.ndarray:
+    """G (2 x len(cols)): how far a 0.02 rad offset of each DoF's PD target moves the com input
+    (x, y) in ``horizon`` s, from the character settled 1 s under the ``posing`` modules (which
+    must read the bias only: their output is taken as a constant)."""
     model = cm.model
-    runner = EpisodeRunner(cm, layout, nthread=a.workers)
-    posing = [m for m in ctl.modules if m.task.name == "posing"]
-    task = ctl.task("standing")
-    seeds = [12346 + 1000 * i for i in range(a.trials)]
     bias_only = np.zeros((1, layout.n_inputs))
     bias_only[0, layout.index("bias")] = 1.0
-    pose_out = build_network(layout, posing, copies=1).activate(bias_only)[0]   # constant if posing reads the bias only
-    dofs = match_dofs(spec, a.dofs.split(","))
-    cols = [spec.dof_names.index(d) for d in dofs]
+    pose_out = build_network(layout, posing, copies=1).activate(bias_only)[0]
     com_in = [layout.index("com:x"), layout.index("com:y")]
 
     def hold(data, out, seconds):
@@ -92,28 +82,92 @@ def main(argv=None) -> int:
     mujoco.mj_resetDataKeyframe(model, settled, 0)
     hold(settled, pose_out, 1.0)
     base = copy_of(settled)
-    hold(base, pose_out, a.horizon)
+    hold(base, pose_out, horizon)
     c0, delta = com(base), 0.02
     G = np.zeros((2, len(cols)))
     for k, j in enumerate(cols):
         d, out = copy_of(settled), pose_out.copy()
         out[j] += delta
-        hold(d, out, a.horizon)
+        hold(d, out, horizon)
         G[:, k] = (com(d) - c0) / delta
+    return G
+
+
+def prior_weights(G: np.ndarray, cols, layout, kp: float, kd: float) -> dict:
+    """{(input key, output key): weight} of the prior offset = -G+ (kp com + kd com_vel / COM_VEL_SCALE)."""
     Gp = np.linalg.pinv(G)
+    index = {n: -(i + 1) for i, n in enumerate(layout.inputs)}
+    weights = {}
+    for k, j in enumerate(cols):
+        for axis, name in enumerate("xy"):
+            weights[(index[f"com:{name}"], j)] = float(-kp * Gp[k, axis])
+            weights[(index[f"com_vel:{name}"], j)] = float(-kd * Gp[k, axis] / COM_VEL_SCALE)
+    return weights
+
+
+def train(a) -> int:
+    """--train: bench-train's runs with standing started from the prior."""
+    from blender_hierneat.sim.bench.training import train_one
+    from blender_hierneat.sim.physics.tasks import LEG_AND_TRUNK_OUTPUTS
+    from blender_hierneat.sim.rig.files import find_rig
+    from blender_hierneat.sim.rig.spec import RigSpec
+    from blender_hierneat.sim.training.trainer import Trainer, set_seed_weights
+
+    class PriorTrainer(Trainer):
+        def _apply_seed_weights(self, stage, pairs):
+            super()._apply_seed_weights(stage, pairs)
+            if self.settings.stage_task(stage).name != "standing":
+                return
+            cols = [self.spec.dof_names.index(d) for d in match_dofs(self.spec, LEG_AND_TRUNK_OUTPUTS)]
+            posing = [m for m in self.frozen if m.task.name == "posing"]
+            G = measure_g(self.cm, self.layout, self.runner, posing, cols, a.horizon)
+            weights = prior_weights(G, cols, self.layout, a.kp[0], a.kd[0])
+            have = set(pairs)
+            set_seed_weights(self.evolution, {k: w for k, w in weights.items() if k in have})
+
+    spec = RigSpec.load(a.rig or find_rig())
+    for seed in (int(v) for v in a.train.split(",")):
+        r = train_one(spec, seed, workers=a.workers, trainer_type=PriorTrainer)
+        mods = "; ".join(f"{m['module']} {'met' if m['target_met'] else 'MISSED'} at gen {m['generations']}, "
+                         f"{m['simulated_s']:.0f} s simulated" for m in r["modules"])
+        print(f"seed {seed}: {r['simulated_s']:.0f} s simulated, {r['wall_s']:.0f} s wall "
+              f"(load {r['load_average'][0]}-{r['load_average'][1]}): {mods}", flush=True)
+    return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("controller", nargs="?")
+    ap.add_argument("--train", metavar="SEEDS", help="train with standing started from the prior (see above)")
+    ap.add_argument("--rig", help="--train: the rig (default: the default humanoid)")
+    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--dofs", default="@legs,@trunk,!@toes", help="DoF patterns the prior drives")
+    ap.add_argument("--kp", type=floats, default=floats("0.25,0.5,1,2"))
+    ap.add_argument("--kd", type=floats, default=floats("0,0.1,0.3"))
+    ap.add_argument("--horizon", type=float, default=0.2, help="seconds over which G is measured")
+    a = ap.parse_args(argv)
+    if a.train:
+        return train(a)
+    if not a.controller:
+        ap.error("a controller, or --train SEEDS")
+    with open(a.controller) as fh:
+        ctl = Controller.from_dict(json.load(fh))
+    spec, layout = ctl.spec, ctl.layout
+    cm = compile_model(spec, ctl.sim)
+    runner = EpisodeRunner(cm, layout, nthread=a.workers)
+    posing = [m for m in ctl.modules if m.task.name == "posing"]
+    task = ctl.task("standing")
+    seeds = [12346 + 1000 * i for i in range(a.trials)]
+    dofs = match_dofs(spec, a.dofs.split(","))
+    cols = [spec.dof_names.index(d) for d in dofs]
+    G = measure_g(cm, layout, runner, posing, cols, a.horizon)
     strongest = sorted(zip(np.abs(G).max(axis=0), dofs))[-4:]
     print(f"{spec.name}: {len(cols)} DoFs; the largest |G| (m of com per rad): "
           + ", ".join(f"{n} {g:.3f}" for g, n in reversed(strongest)), flush=True)
 
-    index = {n: -(i + 1) for i, n in enumerate(layout.inputs)}
-
     def prior(kp, kd):
-        conns = {}
-        for k, j in enumerate(cols):
-            for axis, name in enumerate("xy"):
-                conns[(index[f"com:{name}"], j)] = SimpleNamespace(weight=float(-kp * Gp[k, axis]), enabled=True)
-                conns[(index[f"com_vel:{name}"], j)] = SimpleNamespace(
-                    weight=float(-kd * Gp[k, axis] / COM_VEL_SCALE), enabled=True)
+        conns = {k: SimpleNamespace(weight=w, enabled=True) for k, w in prior_weights(G, cols, layout, kp, kd).items()}
         return SimpleNamespace(key=0, nodes={}, connections=conns)
 
     reads = [n for n in layout.inputs if n.startswith(("com:", "com_vel:"))]

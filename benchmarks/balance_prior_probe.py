@@ -22,8 +22,8 @@ kd, the survival with the prior on the same ``--trials`` pushed 10 s episodes (s
     .venv/bin/python benchmarks/balance_prior_probe.py --train 1,2,3 [--rig RIG] [--kp 0.25] [--kd 0.3]
 
 trains the default hierarchy like ``bench-train`` (default settings), except that standing's
-first population starts from the prior (the first --kp and --kd; G measured under the posing
-module just trained, the rig's legs and trunk without the toes), and prints per seed the
+first population starts from the prior (the first --kp and --kd, on --dofs; G measured under
+the posing module just trained), and prints per seed the
 generations and simulated seconds to each module's target.
 """
 from __future__ import annotations
@@ -46,7 +46,7 @@ from blender_hierneat.sim.control.playback import standing_figures  # noqa: E402
 from blender_hierneat.sim.physics.episodes import EpisodeRunner  # noqa: E402
 from blender_hierneat.sim.physics.layout import COM_VEL_SCALE, targets_from_outputs  # noqa: E402
 from blender_hierneat.sim.physics.mjcf import compile_model  # noqa: E402
-from blender_hierneat.sim.physics.tasks import match_dofs  # noqa: E402
+from blender_hierneat.sim.physics.tasks import LEG_AND_TRUNK_OUTPUTS, match_dofs  # noqa: E402
 
 
 def floats(text: str) -> list[float]:
@@ -108,7 +108,6 @@ def prior_weights(G: np.ndarray, cols, layout, kp: float, kd: float) -> dict:
 def train(a) -> int:
     """--train: bench-train's runs with standing started from the prior."""
     from blender_hierneat.sim.bench.training import train_one
-    from blender_hierneat.sim.physics.tasks import LEG_AND_TRUNK_OUTPUTS
     from blender_hierneat.sim.rig.files import find_rig
     from blender_hierneat.sim.rig.spec import RigSpec
     from blender_hierneat.sim.training.trainer import Trainer, set_seed_weights
@@ -118,7 +117,7 @@ def train(a) -> int:
             super()._apply_seed_weights(stage, pairs)
             if self.settings.stage_task(stage).name != "standing":
                 return
-            cols = [self.spec.dof_names.index(d) for d in match_dofs(self.spec, LEG_AND_TRUNK_OUTPUTS)]
+            cols = [self.spec.dof_names.index(d) for d in match_dofs(self.spec, a.dofs.split(","))]
             posing = [m for m in self.frozen if m.task.name == "posing"]
             G = measure_g(self.cm, self.layout, self.runner, posing, cols, a.horizon)
             weights = prior_weights(G, cols, self.layout, a.kp[0], a.kd[0])
@@ -142,7 +141,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rig", help="--train: the rig (default: the default humanoid)")
     ap.add_argument("--trials", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--dofs", default="@legs,@trunk,!@toes", help="DoF patterns the prior drives")
+    ap.add_argument("--dofs", default=",".join(LEG_AND_TRUNK_OUTPUTS),
+                    help="DoF patterns the prior drives (default: standing's seed outputs)")
     ap.add_argument("--kp", type=floats, default=floats("0.25,0.5,1,2"))
     ap.add_argument("--kd", type=floats, default=floats("0,0.1,0.3"))
     ap.add_argument("--horizon", type=float, default=0.2, help="seconds over which G is measured")
